@@ -1,0 +1,1 @@
+"""SigmaQ's HTTP service: validation, persistence and job scheduling around :mod:`core`."""
