@@ -1,0 +1,33 @@
+# SigmaQ, single node: one service process with its embedded SQLite and artifact directory
+# on a named volume. Start it from the repository root with
+#
+#     SIGMAQ_API_KEYS=change-me docker compose -f docker/compose.yaml up --build
+#
+# SIGMAQ_API_KEYS is required: the service binds 0.0.0.0 inside the container and refuses to
+# do so without a key, and compose refuses to start when the variable is unset.
+#
+# Scale-out (later, NOT implemented yet, so nothing of it is configured here): the job
+# executor is an interface; the scale-out setup will submit jobs to a Dask distributed
+# cluster, keep artifacts on shared storage (fsspec URLs) and metadata in PostgreSQL. Until
+# those executors exist, run exactly one replica of this service per volume: SQLite and the
+# artifact directory are not meant to be shared between nodes.
+name: sigmaq
+
+services:
+  sigmaq:
+    build:
+      context: ..
+      dockerfile: docker/Dockerfile
+    image: sigmaq:latest
+    environment:
+      SIGMAQ_API_KEYS: ${SIGMAQ_API_KEYS:?set SIGMAQ_API_KEYS to one or more API keys}
+    ports:
+      - "127.0.0.1:8000:8000"
+    volumes:
+      - sigmaq-data:/data
+    # uvicorn drains in-flight requests on SIGTERM before the container is killed.
+    stop_grace_period: 30s
+    restart: unless-stopped
+
+volumes:
+  sigmaq-data:
