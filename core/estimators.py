@@ -12,6 +12,12 @@ value of an *unobserved* successor, the sparse part the correction at the observ
 
 Rows are state-action pairs ``r = s * A + a``; successor columns are ``0 .. S`` with ``S`` the
 absorbing terminal state (see :mod:`core.counts`).
+
+Where the paper leaves a choice open, the decision is documented where it is made:
+the successor support (:func:`successor_support`), which pairs count as supported
+(:func:`supported_pairs`), what an unsupported pair becomes (:func:`self_loop_pairs`), the
+small-count and unobserved-successor reward fallbacks (:func:`reward_posterior` and its
+helpers). Rewards are always modelled per (s, a, s').
 """
 
 from __future__ import annotations
