@@ -94,8 +94,8 @@ def dense_reference(
     """The estimate of ``fit`` computed densely, as ``Estimate.from_dense`` of dense arrays."""
     S, A = n_states, n_actions
     groups: dict[tuple[int, int], list[float]] = defaultdict(list)
-    for s, a, s_next, r, terminated in transitions:
-        groups[(s * A + a, S if terminated else s_next)].append(r)
+    for s, a, s_next, reward, terminated in transitions:
+        groups[(s * A + a, S if terminated else s_next)].append(reward)
     has_terminal = any(t[4] for t in transitions)
     support = [k for k in range(S + 1) if k < S or has_terminal]
     table, bg_mean, bg_var = _reward_tables(groups, [t[3] for t in transitions], rewards)

@@ -1,6 +1,6 @@
 import re
 import tracemalloc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
@@ -287,7 +287,9 @@ def test_fit_keeps_the_sparse_parts_at_the_size_of_the_counts_for_a_large_grid()
         n_actions=n_actions,
     )
     unvisited = int(np.sum(counts.pair_counts() == 0))
-    cases = [
+    cases: list[
+        tuple[DirichletTransitions | FrequentistTransitions, MeanRewards | NormalRewards, int]
+    ] = [
         (DirichletTransitions(1.0), NormalRewards(1.0), 0),
         (FrequentistTransitions(), MeanRewards(), int(np.sum(counts.pair_counts() < 2))),
     ]
@@ -346,7 +348,9 @@ def test_description_names_both_models() -> None:
         ),
     ],
 )
-def test_estimator_choices_reject_invalid_arguments_with_the_value(build, message: str) -> None:
+def test_estimator_choices_reject_invalid_arguments_with_the_value(
+    build: Callable[[], object], message: str
+) -> None:
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         build()
 

@@ -34,11 +34,11 @@ def _counts(*, terminal: bool = True) -> TransitionCounts:
     return TransitionCounts.from_transitions(s, a, ns, rewards, term, n_states=3, n_actions=2)
 
 
-def _robust_se_of_variance(x: np.ndarray) -> float:
+def _robust_se_of_variance(x: np.ndarray) -> np.ndarray:
     """Standard error of the sample variance along axis 0, from the fourth central moment."""
     d = x - x.mean(axis=0)
     m2, m4 = (d**2).mean(axis=0), (d**4).mean(axis=0)
-    return np.sqrt(np.maximum(m4 - m2**2, 0.0) / x.shape[0])
+    return np.asarray(np.sqrt(np.maximum(m4 - m2**2, 0.0) / x.shape[0]))
 
 
 def _check_moments(p: np.ndarray, r: np.ndarray, est: Estimate) -> None:
