@@ -1,0 +1,575 @@
+"""The grid: per state dimension its bin edges (or discrete values), and the action mapping.
+
+A :class:`Grid` turns continuous plant states into cell ids. The cell id is the row-major
+(C-order) index over the dimensions: with ``shape = (n_0, ..., n_{d-1})`` the cell of bin
+indices ``(i_0, ..., i_{d-1})`` is ``((i_0 * n_1 + i_1) * n_2 + i_2) ...``, as
+:func:`numpy.ravel_multi_index` computes it. Values outside a dimension's edges are clipped
+to the border bin and reported as clipped; the caller counts them.
+
+Bins are half-open ``[e_k, e_{k+1})`` except the last, which also holds its upper edge, so a
+value exactly at the top of the range is inside (not clipped).
+
+:func:`fit_grid` builds a grid from a :class:`core.spec.GridSpec` and the data. It reads the
+data at most once, in chunks, and only when the spec needs it (quantile edges, a uniform
+dimension without a range, discrete values to be found, actions as logged).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from core import table
+from core.errors import SpecError
+from core.spec import DiscreteBins, EdgesBins, GridSpec, QuantileBins, UniformBins
+
+__all__ = [
+    "DEFAULT_MAX_ACTIONS",
+    "DEFAULT_MAX_CELLS",
+    "DEFAULT_SAMPLE_SIZE",
+    "ROBUST_RANGE_QUANTILES",
+    "Dimension",
+    "Grid",
+    "fit_grid",
+]
+
+Kind = Literal["uniform", "quantile", "edges", "discrete"]
+Bins = UniformBins | QuantileBins | EdgesBins | DiscreteBins
+
+DEFAULT_MAX_CELLS = 1_000_000
+"""Default cap on the number of cells: 10⁶ cells × a few actions keeps the counts, the estimate
+and the DUIPI solver within a few hundred MB; beyond it the data are far too sparse anyway."""
+
+DEFAULT_MAX_ACTIONS = 256
+"""Default cap on distinct logged actions: more than this is almost surely a continuous action
+that needs an ``action`` binning in the grid spec."""
+
+DEFAULT_SAMPLE_SIZE = 200_000
+"""Rows kept in the reservoir sample used for quantile edges and robust ranges."""
+
+ROBUST_RANGE_QUANTILES = (0.005, 0.995)
+"""A uniform dimension without ``low``/``high`` spans the 0.5–99.5 % quantiles of the data:
+a handful of sensor spikes then do not stretch the grid (the spikes are clipped and counted)."""
+
+_SEED = 20090101
+"""Fixed seed of the reservoir sample, so that a grid is reproducible from the same log."""
+
+
+@dataclass(frozen=True, eq=False)
+class Dimension:
+    """One axis of the grid (a state dimension or the action).
+
+    Attributes:
+        name: The dimension's name (the log key as named in the spec).
+        kind: How the bins were chosen: ``uniform``, ``quantile``, ``edges`` or ``discrete``.
+        points: For a binned kind the edges, shape ``(bins + 1,)``, strictly increasing; for
+            ``discrete`` the values, shape ``(n,)``, distinct, in cell order (as given in the
+            spec, or sorted when found in the data).
+        note: How the edges or values were obtained (shown in reports), e.g. the robust range.
+    """
+
+    name: str
+    kind: Kind
+    points: NDArray[np.float64]
+    note: str = ""
+    _order: NDArray[np.int64] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.points, dtype=np.float64)
+        object.__setattr__(self, "points", p)
+        need = 1 if self.discrete else 2
+        if p.ndim != 1 or p.size < need or not np.all(np.isfinite(p)):
+            what = "values" if self.discrete else "edges"
+            msg = (
+                f"dimension {self.name!r} needs at least {need} finite {what} in a 1-d array, "
+                f"got {p.tolist()!r}"
+            )
+            raise SpecError(msg, dimension=self.name)
+        order = np.argsort(p, kind="stable")
+        if self.discrete and np.any(np.diff(p[order]) == 0):
+            msg = f"dimension {self.name!r} needs distinct values, got {p.tolist()!r}"
+            raise SpecError(msg, dimension=self.name)
+        if not self.discrete and np.any(np.diff(p) <= 0):
+            msg = f"dimension {self.name!r} needs strictly increasing edges, got {p.tolist()!r}"
+            raise SpecError(msg, dimension=self.name)
+        object.__setattr__(self, "_order", order.astype(np.int64))
+
+    @property
+    def discrete(self) -> bool:
+        """Whether the dimension takes discrete values (no bins)."""
+        return self.kind == "discrete"
+
+    @property
+    def size(self) -> int:
+        """Number of bins (or discrete values)."""
+        return int(self.points.size if self.discrete else self.points.size - 1)
+
+    def locate(self, x: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Bin index of each value and whether it was clipped to a border bin.
+
+        Args:
+            x: Shape ``(n,)``, finite values.
+
+        Returns:
+            ``(index (n,), clipped (n,))``. Discrete dimensions never clip.
+
+        Raises:
+            SpecError: A discrete dimension meets a value it does not have (named).
+        """
+        if self.discrete:
+            ordered = self.points[self._order]
+            pos = np.minimum(np.searchsorted(ordered, x), self.size - 1)
+            found = ordered[pos] == x
+            if not np.all(found):
+                bad = float(x[~found][0])
+                msg = (
+                    f"dimension {self.name!r} has the discrete values "
+                    f"{_short(self.points)}, found {bad!r}"
+                )
+                raise SpecError(msg, dimension=self.name, found=bad)
+            return self._order[pos], np.zeros(x.shape, dtype=bool)
+        clipped = (x < self.points[0]) | (x > self.points[-1])
+        idx = np.searchsorted(self.points, x, side="right") - 1
+        return np.clip(idx, 0, self.size - 1).astype(np.int64), clipped
+
+    def bounds(self, index: int) -> tuple[float, float]:
+        """``(low, high)`` of bin ``index``; ``(v, v)`` for a discrete value ``v``."""
+        if self.discrete:
+            v = float(self.points[index])
+            return v, v
+        return float(self.points[index]), float(self.points[index + 1])
+
+    def centres(self) -> NDArray[np.float64]:
+        """Shape ``(size,)``: bin midpoints, or the discrete values."""
+        if self.discrete:
+            return self.points.copy()
+        return 0.5 * (self.points[:-1] + self.points[1:])
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """A rectangular grid over the state dimensions plus the action mapping.
+
+    Attributes:
+        dims: The state dimensions, in the order of the log spec's ``state`` list.
+        action: The action axis: discrete (the logged action codes, sorted) or binned (a
+            continuous action; index = bin).
+        max_cells: The cap on ``n_cells`` this grid was checked against.
+    """
+
+    dims: tuple[Dimension, ...]
+    action: Dimension
+    max_cells: int = DEFAULT_MAX_CELLS
+    _strides: NDArray[np.int64] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.dims:
+            msg = "a grid needs at least one state dimension"
+            raise SpecError(msg)
+        n = 1
+        for d in self.dims:
+            n *= d.size
+        if n > self.max_cells:
+            msg = (
+                f"the grid has {n} cells ({' x '.join(str(d.size) for d in self.dims)}), "
+                f"more than the limit of {self.max_cells}; use fewer bins"
+            )
+            raise SpecError(msg, cells=n, limit=self.max_cells)
+        strides = np.ones(len(self.dims), dtype=np.int64)
+        for k in range(len(self.dims) - 2, -1, -1):
+            strides[k] = strides[k + 1] * self.dims[k + 1].size
+        object.__setattr__(self, "_strides", strides)
+
+    @property
+    def strides(self) -> NDArray[np.int64]:
+        """Shape ``(d,)``: cell id = per-dimension bin indices ``@ strides`` (row-major)."""
+        return self._strides
+
+    @property
+    def names(self) -> list[str]:
+        """The state dimensions' names."""
+        return [d.name for d in self.dims]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Bins per dimension."""
+        return tuple(d.size for d in self.dims)
+
+    @property
+    def n_cells(self) -> int:
+        """Number of cells S."""
+        return int(np.prod(self.shape))
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions A."""
+        return self.action.size
+
+    def locate_dims(self, states: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Per-dimension bin indices and clip flags.
+
+        Args:
+            states: Shape ``(n, d)`` with ``d = len(dims)``, finite.
+
+        Returns:
+            ``(index (n, d), clipped (n, d))``.
+        """
+        x = self._check_states(states)
+        idx = np.empty(x.shape, dtype=np.int64)
+        clipped = np.empty(x.shape, dtype=bool)
+        for k, dim in enumerate(self.dims):
+            idx[:, k], clipped[:, k] = dim.locate(x[:, k])
+        return idx, clipped
+
+    def locate(self, states: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Cell id of each state (row-major) and whether any of its values was clipped.
+
+        Args:
+            states: Shape ``(n, d)`` with ``d = len(dims)``, finite.
+
+        Returns:
+            ``(cell (n,), clipped (n,))``.
+        """
+        idx, clipped = self.locate_dims(states)
+        cells: NDArray[np.int64] = idx @ self._strides
+        return cells, np.asarray(clipped.any(axis=1), dtype=bool)
+
+    def cell_index(self, cell: int) -> tuple[int, ...]:
+        """The per-dimension bin indices of cell id ``cell``."""
+        self._check_cell(cell)
+        return tuple(int(i) for i in np.unravel_index(cell, self.shape))
+
+    def bounds(self, cell: int) -> list[tuple[float, float]]:
+        """Per dimension ``(low, high)`` of cell ``cell`` (``(v, v)`` on discrete axes)."""
+        return [d.bounds(i) for d, i in zip(self.dims, self.cell_index(cell), strict=True)]
+
+    @property
+    def centres(self) -> NDArray[np.float64]:
+        """Shape ``(n_cells, d)``: the centre of every cell, in cell-id order."""
+        axes = np.meshgrid(*[d.centres() for d in self.dims], indexing="ij")
+        return np.stack([a.ravel() for a in axes], axis=1)
+
+    def action_index(self, actions: ArrayLike) -> NDArray[np.int64]:
+        """Action index of each logged action.
+
+        Args:
+            actions: Shape ``(n,)``, the actions as logged (codes, or continuous values when
+                the action is binned; out-of-range continuous actions go to the border bin).
+
+        Returns:
+            Shape ``(n,)``, indices in ``[0, n_actions)``.
+
+        Raises:
+            SpecError: An action code the grid does not know (the value is named).
+        """
+        a = np.asarray(actions, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(a)):
+            msg = f"actions must be finite, found {float(a[~np.isfinite(a)][0])!r}"
+            raise SpecError(msg)
+        if not self.action.discrete:
+            return self.action.locate(a)[0]
+        try:
+            return self.action.locate(a)[0]
+        except SpecError:
+            known = {float(v) for v in self.action.points}
+            bad = next(float(v) for v in a if float(v) not in known)
+            msg = f"unknown action {bad!r}; the actions are {_short(self.action.points)}"
+            raise SpecError(msg, found=bad) from None
+
+    def action_labels(self) -> list[float]:
+        """One label per action index: the code, or the bin centre of a binned action."""
+        return [float(v) for v in self.action.centres()]
+
+    def _check_states(self, states: ArrayLike) -> NDArray[np.float64]:
+        x = np.asarray(states, dtype=np.float64)
+        if x.ndim == 1 and len(self.dims) == 1:
+            x = x.reshape(-1, 1)
+        if x.ndim != 2 or x.shape[1] != len(self.dims):
+            msg = (
+                f"states must have shape (n, {len(self.dims)}) for the dimensions "
+                f"{self.names!r}, got shape {x.shape}"
+            )
+            raise SpecError(msg)
+        if not np.all(np.isfinite(x)):
+            row = int(np.flatnonzero(~np.isfinite(x).all(axis=1))[0])
+            msg = f"states must be finite, row {row} is {x[row].tolist()!r}"
+            raise SpecError(msg)
+        return x
+
+    def _check_cell(self, cell: int) -> None:
+        if not 0 <= cell < self.n_cells:
+            msg = f"cell must lie in [0, {self.n_cells}), got {cell!r}"
+            raise SpecError(msg)
+
+    def to_arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The numeric parts (edges/values per axis), keyed ``grid.<k>`` and ``grid.action``."""
+        out = {f"grid.{k}": d.points for k, d in enumerate(self.dims)}
+        out["grid.action"] = self.action.points
+        return out
+
+    def to_metadata(self) -> dict[str, Any]:
+        """The JSON-able parts: names, kinds, notes and the cap."""
+
+        def meta(d: Dimension) -> dict[str, Any]:
+            return {"name": d.name, "kind": d.kind, "note": d.note}
+
+        return {
+            "dims": [meta(d) for d in self.dims],
+            "action": meta(self.action),
+            "max_cells": self.max_cells,
+        }
+
+    @classmethod
+    def from_parts(cls, arrays: Mapping[str, NDArray[Any]], metadata: Mapping[str, Any]) -> Grid:
+        """Rebuild a grid from :meth:`to_arrays` and :meth:`to_metadata` output."""
+
+        def dim(m: Mapping[str, Any], key: str) -> Dimension:
+            return Dimension(m["name"], m["kind"], np.asarray(arrays[key]), m["note"])
+
+        try:
+            dims = tuple(dim(m, f"grid.{k}") for k, m in enumerate(metadata["dims"]))
+            return cls(dims, dim(metadata["action"], "grid.action"), int(metadata["max_cells"]))
+        except KeyError as err:
+            msg = f"the stored grid is incomplete: {err.args[0]!r} is missing"
+            raise SpecError(msg) from None
+
+
+def _short(values: NDArray[np.float64], limit: int = 10) -> str:
+    shown = ", ".join(f"{v:g}" for v in values[:limit])
+    return f"[{shown}{', ...' if values.size > limit else ''}]"
+
+
+class _Reservoir:
+    """A uniform sample without replacement of at most ``size`` rows of a stream.
+
+    Bottom-k sampling: every row gets an independent uniform key from a fixed-seed generator
+    and the sample is the ``size`` rows with the smallest keys, which is a uniform sample of
+    the rows seen so far. Chunk by chunk it costs O(chunk) time and O(size) memory, and with
+    at most ``size`` rows it is the data itself (quantiles are then exact).
+    """
+
+    def __init__(self, size: int, width: int) -> None:
+        self._size = size
+        self._rng = np.random.default_rng(_SEED)
+        self._keys = np.zeros(0)
+        self.rows = np.zeros((0, width))
+
+    def add(self, rows: NDArray[np.float64]) -> None:
+        keys = np.concatenate([self._keys, self._rng.random(rows.shape[0])])
+        data = np.concatenate([self.rows, rows])
+        if keys.size > self._size:
+            keep = np.argpartition(keys, self._size)[: self._size]
+            keys, data = keys[keep], data[keep]
+        self._keys, self.rows = keys, data
+
+
+@dataclass
+class _Scan:
+    """What one pass over the data collects for :func:`fit_grid`."""
+
+    states: _Reservoir
+    values: list[set[float]]
+    actions: _Reservoir
+    action_values: set[float]
+    rows: int = 0
+
+
+def _scan(
+    chunks: Iterable[pd.DataFrame],
+    names: Sequence[str],
+    sample_size: int,
+    max_values: int,
+    progress: Callable[[int], None] | None,
+) -> _Scan:
+    """One pass over the canonical chunks: reservoir of states, distinct values and actions.
+
+    Quantiles and robust ranges use the ``s.*`` columns only (the distribution of visited
+    states). Discrete values are taken from ``s.*`` and ``ns.*`` both, because an explicit
+    transitions log may reach a successor that never appears as a state (Table 1's last
+    state). Distinct values are collected up to ``max_values`` (more is reported by the
+    caller, never held).
+    """
+    s_cols = table.state_columns(names)
+    ns_cols = table.next_state_columns(names)
+    scan = _Scan(
+        _Reservoir(sample_size, len(names)),
+        [set() for _ in names],
+        _Reservoir(sample_size, 1),
+        set(),
+    )
+    for chunk in chunks:
+        states = chunk[s_cols].to_numpy(dtype=np.float64)
+        nexts = chunk[ns_cols].to_numpy(dtype=np.float64)
+        scan.states.add(states)
+        for k, found in enumerate(scan.values):
+            if len(found) <= max_values:
+                col = np.concatenate([states[:, k], nexts[:, k]])
+                found.update(np.unique(col[np.isfinite(col)]).tolist())
+        acts = chunk[table.ACTION].to_numpy(dtype=np.float64)
+        acts = acts[np.isfinite(acts)]
+        scan.actions.add(acts.reshape(-1, 1))
+        if len(scan.action_values) <= max_values:
+            scan.action_values.update(np.unique(acts).tolist())
+        scan.rows += len(chunk)
+        if progress is not None:
+            progress(scan.rows)
+    return scan
+
+
+def _uniform(name: str, spec: UniformBins, data: NDArray[np.float64]) -> Dimension:
+    if spec.low is not None and spec.high is not None:
+        edges = np.linspace(spec.low, spec.high, spec.bins + 1)
+        return Dimension(name, "uniform", edges, f"uniform over [{spec.low:g}, {spec.high:g}]")
+    if data.size == 0:
+        msg = f"dimension {name!r} has no range given and the log has no values for it"
+        raise SpecError(msg, dimension=name)
+    q_lo, q_hi = (float(q) for q in np.quantile(data, ROBUST_RANGE_QUANTILES))
+    lo = q_lo if spec.low is None else spec.low
+    hi = q_hi if spec.high is None else spec.high
+    if not hi > lo:
+        # Constant data, or a given bound beyond the data: a unit-width range on the free side
+        # keeps every observation in a real bin instead of failing on a degenerate grid.
+        if spec.low is None and spec.high is None:
+            lo, hi = lo - 0.5, lo + 0.5
+        elif spec.low is None:
+            lo = hi - 1.0
+        else:
+            hi = lo + 1.0
+    p_lo, p_hi = (100 * q for q in ROBUST_RANGE_QUANTILES)
+    note = (
+        f"uniform over [{lo:g}, {hi:g}]; missing bounds from the {p_lo:g} % / {p_hi:g} % "
+        f"quantiles of {data.size} sampled values"
+    )
+    return Dimension(name, "uniform", np.linspace(lo, hi, spec.bins + 1), note)
+
+
+def _quantile(name: str, spec: QuantileBins, data: NDArray[np.float64], total: int) -> Dimension:
+    if data.size == 0:
+        msg = f"dimension {name!r} has quantile bins but the log has no values for it"
+        raise SpecError(msg, dimension=name)
+    # Equal-frequency edges: the interior edge k is the value of rank ceil(k·n/bins) (0-based)
+    # of the sorted data, so bin k = [e_k, e_{k+1}) holds the ranks ceil(k·n/bins) ..
+    # ceil((k+1)·n/bins) - 1: every bin gets n/bins values rounded either way, ties apart.
+    ordered = np.sort(data)
+    ranks = np.ceil(np.arange(1, spec.bins) * ordered.size / spec.bins).astype(np.int64)
+    inner = ordered[np.minimum(ranks, ordered.size - 1)]
+    edges = np.unique(np.concatenate([ordered[:1], inner, ordered[-1:]]))
+    source = "exact" if data.size >= total else f"from a sample of {data.size} of {total} rows"
+    note = f"{spec.bins} equal-frequency bins ({source})"
+    if edges.size < 2:
+        edges = np.array([edges[0] - 0.5, edges[0] + 0.5])
+    if edges.size - 1 < spec.bins:
+        note += f"; ties leave {edges.size - 1} distinct bins"
+    return Dimension(name, "quantile", edges, note)
+
+
+def _dimension(
+    name: str, spec: Bins, data: NDArray[np.float64], found: set[float], total: int, cap: int
+) -> Dimension:
+    if isinstance(spec, UniformBins):
+        return _uniform(name, spec, data)
+    if isinstance(spec, QuantileBins):
+        return _quantile(name, spec, data, total)
+    if isinstance(spec, EdgesBins):
+        return Dimension(name, "edges", np.asarray(spec.edges, dtype=np.float64), "given edges")
+    if spec.values is not None:
+        return Dimension(name, "discrete", np.asarray(spec.values, dtype=np.float64), "given")
+    if len(found) > cap:
+        msg = (
+            f"dimension {name!r} is discrete but has more than {cap} distinct values; "
+            "bin it (uniform, quantile or edges)"
+        )
+        raise SpecError(msg, dimension=name, limit=cap)
+    if not found:
+        msg = f"dimension {name!r} is discrete but the log has no values for it"
+        raise SpecError(msg, dimension=name)
+    return Dimension(name, "discrete", np.array(sorted(found)), "values found in the log")
+
+
+def _needs_data(spec: Bins) -> bool:
+    if isinstance(spec, UniformBins):
+        return spec.low is None or spec.high is None
+    if isinstance(spec, DiscreteBins):
+        return spec.values is None
+    return isinstance(spec, QuantileBins)
+
+
+def fit_grid(
+    spec: GridSpec,
+    source: Callable[[], Iterator[pd.DataFrame]],
+    *,
+    action_labels: Sequence[str] | None = None,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    max_actions: int = DEFAULT_MAX_ACTIONS,
+    sample_size: int = DEFAULT_SAMPLE_SIZE,
+    progress: Callable[[int], None] | None = None,
+) -> Grid:
+    """Build the grid for a grid spec from the log.
+
+    The data are read once (``source()`` is called once) if any dimension or the action
+    mapping needs them, otherwise not at all. Quantile edges and robust ranges come from a
+    uniform reservoir sample of at most ``sample_size`` rows with a fixed seed: exact when the
+    log is smaller, and for larger logs the sample quantiles are within about
+    ``sqrt(q(1-q)/sample_size)`` (≤ 0.11 percentage points at the default size) of the true
+    ones, which is immaterial for a bin edge and keeps the pass O(chunk) in memory.
+
+    Args:
+        spec: The grid spec; the cell index is row-major over ``spec.dims`` in that order.
+        source: Returns a fresh iterator over canonical chunks (see :mod:`core.table`).
+        action_labels: The log's categorical action labels (``LogSpec.action_labels``): the
+            actions are then the label indices ``0 .. len - 1``, all of them, seen or not.
+        max_cells: Cap on the number of cells.
+        max_actions: Cap on the number of distinct logged actions.
+        sample_size: Reservoir size for quantiles and robust ranges.
+        progress: Called with the number of rows read so far after each chunk.
+
+    Returns:
+        The grid.
+
+    Raises:
+        SpecError: The spec does not fit the data or the caps.
+    """
+    names = [d.name for d in spec.dims]
+    fixed_actions = spec.action is not None or action_labels is not None
+    needs = any(_needs_data(d) for d in spec.dims) or not fixed_actions
+    if spec.action is not None:
+        needs = needs or _needs_data(spec.action)
+    if needs:
+        cap = max(max_cells, max_actions)
+        scan = _scan(source(), names, sample_size, cap, progress)
+    else:
+        scan = _Scan(_Reservoir(0, len(names)), [set() for _ in names], _Reservoir(0, 1), set())
+    dims = tuple(
+        _dimension(n, d, scan.states.rows[:, k], scan.values[k], scan.rows, max_cells)
+        for k, (n, d) in enumerate(zip(names, spec.dims, strict=True))
+    )
+    if spec.action is not None:
+        action = _dimension(
+            "action",
+            spec.action,
+            scan.actions.rows[:, 0],
+            scan.action_values,
+            scan.rows,
+            max_actions,
+        )
+    elif action_labels is not None:
+        codes = np.arange(len(action_labels), dtype=np.float64)
+        action = Dimension("action", "discrete", codes, "indices of the log's action labels")
+    else:
+        if len(scan.action_values) > max_actions:
+            msg = (
+                f"the log has more than {max_actions} distinct actions; bin the action "
+                "(grid.action) if it is continuous"
+            )
+            raise SpecError(msg, limit=max_actions)
+        if not scan.action_values:
+            msg = "the log has no action (every row is a final observation)"
+            raise SpecError(msg)
+        codes = np.array(sorted(scan.action_values))
+        action = Dimension("action", "discrete", codes, "codes as logged")
+    return Grid(dims, action, max_cells)
