@@ -197,6 +197,19 @@ def test_table1_posterior_matches_hand_computed_numbers() -> None:
     assert est.supported.all()
 
 
+def test_table1_expectation_optimal_value_is_the_papers_0_421_at_gamma_0_975() -> None:
+    # Plain value iteration on the fitted means (NOTES.md: the ξ = 0 row pins γ ≈ 0.975 and
+    # the performance column is (1 − γ)·V(state 1)); the paper prints 0.421 with π = a1, a1.
+    est = fit(_table1_counts(), DirichletTransitions(1.0), NormalRewards(1.0, 0.0, 1.0))
+    gamma = 0.975
+    p = est.P.toarray()[:, :2]
+    q = np.zeros(4)
+    for _ in range(5000):
+        q = est.r_mean + gamma * p @ q.reshape(2, 2).max(axis=1)
+    np.testing.assert_array_equal(q.reshape(2, 2).argmax(axis=1), [0, 0])
+    assert abs((1 - gamma) * q.reshape(2, 2).max(axis=1)[0] - 0.421) < 5e-4
+
+
 def test_a_log_that_never_terminates_gives_the_terminal_state_no_prior_mass() -> None:
     data = [(0, 0, 1, 1.0, False)]
     est = fit(_counts(data, 2, 1), DirichletTransitions(1.0), MeanRewards())
