@@ -1,0 +1,42 @@
+"""Helpers every benchmark script shares: the environment banner and a timer.
+
+Scripts run as ``.venv/bin/python bench/X.py`` from the repository root; they put the root on
+``sys.path`` themselves (the package is not necessarily installed into the venv).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+import scipy
+
+T = TypeVar("T")
+
+
+def print_environment(title: str) -> None:
+    """Print what the figures depend on: versions, CPU count, machine."""
+    print(f"# {title}")
+    print(
+        f"# python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"CPUs {os.cpu_count()} (usable {len(os.sched_getaffinity(0))}), {platform.machine()}, "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}"
+    )
+
+
+def timed(fn: Callable[[], T]) -> tuple[T, float]:
+    """Run ``fn`` once; return its result and the wall time in seconds."""
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    """Mean and standard error of the mean (0 for a single value)."""
+    x = np.asarray(values, dtype=np.float64)
+    se = float(x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else 0.0
+    return float(x.mean()), se

@@ -1,0 +1,299 @@
+"""The online exploration loop of the paper's §8.2 and the agents it compares.
+
+Every agent re-fits its model and re-solves after **every** observation, as the paper does
+(Table 3: "the policy was updated in every time step"), then acts greedily.
+
+Agents:
+
+* :class:`RMax` (Brafman & Tennenholtz 2003, as the paper's §7 states it): a pair seen fewer
+  than ``C`` times has ``Q = R_max / (1 − γ)``; the others use the maximum-likelihood model.
+* :class:`MBIEEB` (Strehl & Littman 2008): ``Q = R̂ + γ P̂ V + β / √n(s, a)``; unvisited pairs
+  get ``R_max / (1 − γ)`` (their optimistic initialisation). Rewards are used as the domains
+  give them, and the bonus is ``β R_max / √n``: Strehl & Littman's analysis (and their β)
+  assume rewards in [0, 1], so β is read in units of R_max (β = 0.01 is 100 reward units in
+  RiverSwim, 0.01 in Trap where R_max = 1). With β in raw reward units, 0.01 is no bonus at
+  all next to RiverSwim's 10 000 and the agent settles for the reward of 5.
+* :class:`UncertaintyAgent`: :func:`core.estimators.fit` with a Dirichlet prior α and then
+  :func:`core.solvers.solve` with ``method`` full / diagonal / diagonal-qm at ξ ≤ 0 and
+  ``policy="deterministic"`` (exploration setting). It acts on the action with the largest
+  π(a|s) (lowest index on ties); π is deterministic here, so that is the policy's own action.
+
+R-Max and MBIE-EB are solved exactly by policy iteration on their optimistic model (warm
+started from the previous policy, so a step usually costs one or two 36 × 36 linear solves);
+the unknown pairs' fixed value ``R_max / (1 − γ)`` is a row with reward ``R_max / (1 − γ)``
+and no successor. Ties are broken towards the lowest action index (and a policy-iteration step
+keeps the current action unless another one is better by more than a relative 1e-12), so that
+runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from core import TransitionCounts
+from core.simulators import RiverSwim, Simulator, Trap
+
+DOMAINS: dict[str, type[RiverSwim] | type[Trap]] = {"riverswim": RiverSwim, "trap": Trap}
+
+
+class Agent(Protocol):
+    def act(self, state: int) -> int: ...
+
+    def observe(self, state: int, action: int, reward: float, next_state: int) -> None: ...
+
+
+class _DenseCounts:
+    """Running counts n(s, a, s'), reward sums and sums of squares as dense arrays."""
+
+    def __init__(self, n_states: int, n_actions: int) -> None:
+        self.n_states, self.n_actions = n_states, n_actions
+        # Rows s*A + a, columns 0..S (S is the terminal column of TransitionCounts).
+        self.n = np.zeros((n_states * n_actions, n_states + 1))
+        self.rsum = np.zeros_like(self.n)
+        self.rsq = np.zeros_like(self.n)
+
+    def add(self, state: int, action: int, reward: float, next_state: int) -> None:
+        row = state * self.n_actions + action
+        self.n[row, next_state] += 1
+        self.rsum[row, next_state] += reward
+        self.rsq[row, next_state] += reward * reward
+
+    def to_counts(self) -> TransitionCounts:
+        """The same counts as a :class:`core.TransitionCounts` (built in O(S²A))."""
+        rows, cols = np.nonzero(self.n)
+        indptr = np.zeros(self.n.shape[0] + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=self.n.shape[0]), out=indptr[1:])
+        return TransitionCounts(
+            self.n_states,
+            self.n_actions,
+            indptr,
+            cols.astype(np.int64),
+            self.n[rows, cols],
+            self.rsum[rows, cols],
+            self.rsq[rows, cols],
+        )
+
+
+def _policy_iteration(
+    p: NDArray[np.float64], r: NDArray[np.float64], gamma: float, pi: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Exact optimal policy of ``(p (S, A, S), r (S, A))`` by policy iteration from ``pi``."""
+    n_states = p.shape[0]
+    idx = np.arange(n_states)
+    eye = np.eye(n_states)
+    scale = max(float(np.abs(r).max()), 1.0) / (1 - gamma)
+    for _ in range(10 * n_states * p.shape[1]):
+        v = np.linalg.solve(eye - gamma * p[idx, pi], r[idx, pi])
+        q = r + gamma * p @ v
+        best = q.argmax(axis=1)
+        improve = q[idx, best] > q[idx, pi] + 1e-12 * scale
+        if not improve.any():
+            return pi, q
+        pi = np.where(improve, best, pi)
+    msg = "policy iteration did not settle (cycling on ties?)"
+    raise RuntimeError(msg)
+
+
+class _OptimisticAgent(ABC):
+    """Shared loop of R-Max and MBIE-EB: build an optimistic model, solve it, act greedily."""
+
+    def __init__(self, n_states: int, n_actions: int, *, r_max: float, gamma: float) -> None:
+        self.counts = _DenseCounts(n_states, n_actions)
+        self.gamma = gamma
+        self.r_max = r_max
+        self.q_max = r_max / (1 - gamma)
+        self.pi = np.zeros(n_states, dtype=np.int64)
+
+    def act(self, state: int) -> int:
+        return int(self.pi[state])
+
+    def observe(self, state: int, action: int, reward: float, next_state: int) -> None:
+        self.counts.add(state, action, reward, next_state)
+        c = self.counts
+        n_sa = c.n.sum(axis=1)
+        p_hat = c.n[:, :-1] / np.maximum(n_sa, 1)[:, None]
+        r_hat = c.rsum.sum(axis=1) / np.maximum(n_sa, 1)
+        known = self._known(n_sa)
+        r_opt = np.where(known, r_hat + self._bonus(n_sa), self.q_max)
+        p_opt = np.where(known[:, None], p_hat, 0.0)
+        shape = (c.n_states, c.n_actions)
+        self.pi, _ = _policy_iteration(
+            p_opt.reshape(*shape, c.n_states), r_opt.reshape(shape), self.gamma, self.pi
+        )
+
+    @abstractmethod
+    def _known(self, n_sa: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Pairs whose estimated model is used (the others get ``R_max / (1 − γ)``)."""
+
+    @abstractmethod
+    def _bonus(self, n_sa: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Exploration bonus added to the reward of known pairs."""
+
+
+class RMax(_OptimisticAgent):
+    def __init__(self, n_states: int, n_actions: int, *, c: int, r_max: float, gamma: float):
+        super().__init__(n_states, n_actions, r_max=r_max, gamma=gamma)
+        self.c = c
+
+    def _known(self, n_sa: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return n_sa >= self.c
+
+    def _bonus(self, n_sa: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.zeros_like(n_sa)
+
+
+class MBIEEB(_OptimisticAgent):
+    def __init__(self, n_states: int, n_actions: int, *, beta: float, r_max: float, gamma: float):
+        super().__init__(n_states, n_actions, r_max=r_max, gamma=gamma)
+        self.beta = beta
+
+    def _known(self, n_sa: NDArray[np.float64]) -> NDArray[np.bool_]:
+        return n_sa > 0
+
+    def _bonus(self, n_sa: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.beta * self.r_max / np.sqrt(np.maximum(n_sa, 1))
+
+
+class UncertaintyAgent:
+    """Full-matrix UP, DUIPI or DUIPI-QM with a Dirichlet prior, re-solved every step.
+
+    Rewards are modelled by their sample mean (:class:`core.estimators.MeanRewards`): both
+    domains have deterministic rewards, so all the uncertainty that drives exploration is the
+    transitions'. Before the first observation there is nothing to fit and the agent takes
+    action 0. Every action is allowed in every state (``allowed``): the solver's default
+    allows only the pairs the data supports, which for an explorer would forbid ever trying an
+    untried action in a visited state. The evaluation reported with each solve is the
+    method's own (full for full-matrix UP, diagonal otherwise), as the agent only acts on π.
+    """
+
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        *,
+        method: str,
+        alpha: float,
+        xi: float,
+        gamma: float,
+        tol: float = 1e-6,
+    ) -> None:
+        from core.estimators import DirichletTransitions, MeanRewards
+
+        self.counts = _DenseCounts(n_states, n_actions)
+        self.method, self.xi, self.gamma, self.tol = method, xi, gamma, tol
+        self.transitions = DirichletTransitions(alpha)
+        self.rewards = MeanRewards()
+        self.greedy = np.zeros(n_states, dtype=np.int64)
+        self.allowed = np.ones((n_states, n_actions), dtype=bool)
+        self.report = "full" if method == "full" else "diagonal"
+        self.n_not_converged = 0
+
+    def act(self, state: int) -> int:
+        return int(self.greedy[state])
+
+    def observe(self, state: int, action: int, reward: float, next_state: int) -> None:
+        from core.estimators import fit
+        from core.solvers import solve
+
+        self.counts.add(state, action, reward, next_state)
+        estimate = fit(self.counts.to_counts(), self.transitions, self.rewards)
+        result = solve(
+            estimate,
+            xi=self.xi,
+            gamma=self.gamma,
+            method=self.method,
+            policy="deterministic",
+            tol=self.tol,
+            allowed=self.allowed,
+            report_evaluation=self.report,
+        )
+        self.n_not_converged += not result.converged
+        self.greedy = np.asarray(result.policy).argmax(axis=1)
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """A picklable recipe for an agent (so trials can run in worker processes)."""
+
+    label: str
+    kind: str  # "rmax" | "mbie-eb" | "full" | "diagonal" | "diagonal-qm"
+    params: dict[str, float] = field(default_factory=dict)
+
+    def build(self, sim: Simulator, gamma: float) -> Agent:
+        s, a = sim.n_states, sim.n_actions
+        r_max = float(sim.reward_matrix().max())
+        if self.kind == "rmax":
+            return RMax(s, a, c=int(self.params["c"]), r_max=r_max, gamma=gamma)
+        if self.kind == "mbie-eb":
+            return MBIEEB(s, a, beta=self.params["beta"], r_max=r_max, gamma=gamma)
+        return UncertaintyAgent(
+            s, a, method=self.kind, alpha=self.params["alpha"], xi=self.params["xi"], gamma=gamma
+        )
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    total_reward: float
+    seconds: float
+    not_converged: int  # solves that reported converged=False (uncertainty agents only)
+
+
+def run_trial(
+    domain: str, spec: AgentSpec, *, steps: int, gamma: float, seed: int, trial: int
+) -> TrialResult:
+    """One online run of ``steps`` steps; the generator is seeded by ``(seed, trial)``."""
+    import time
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, trial]))
+    sim = DOMAINS[domain]()
+    agent = spec.build(sim, gamma)
+    t0 = time.perf_counter()
+    state, total = sim.reset(rng), 0.0
+    for _ in range(steps):
+        action = agent.act(state)
+        nxt, reward, terminated = sim.step(state, action, rng)
+        agent.observe(state, action, reward, nxt)
+        total += reward
+        state = sim.reset(rng) if terminated else nxt
+    seconds = time.perf_counter() - t0
+    return TrialResult(total, seconds, int(getattr(agent, "n_not_converged", 0)))
+
+
+def run_trials(
+    domain: str,
+    spec: AgentSpec,
+    *,
+    trials: int,
+    steps: int,
+    gamma: float,
+    seed: int,
+    workers: int,
+    budget_s: float = math.inf,
+) -> list[TrialResult]:
+    """Run up to ``trials`` trials; stop starting new ones once ``budget_s`` is spent."""
+    import time
+
+    t0 = time.perf_counter()
+    kwargs = {"steps": steps, "gamma": gamma, "seed": seed}
+    results: list[TrialResult] = []
+    if workers <= 1:
+        for i in range(trials):
+            results.append(run_trial(domain, spec, trial=i, **kwargs))
+            if time.perf_counter() - t0 > budget_s:
+                break
+        return results
+    with ProcessPoolExecutor(workers) as pool:
+        i = 0
+        while i < trials and time.perf_counter() - t0 <= budget_s:
+            batch = range(i, min(i + workers, trials))
+            futures = [pool.submit(run_trial, domain, spec, trial=j, **kwargs) for j in batch]
+            results.extend(f.result() for f in futures)
+            i += len(batch)
+    return results

@@ -1,0 +1,144 @@
+"""A plant-sized offline problem: 6⁴ = 1296 cells × 4 actions from 10⁴ transitions.
+
+Data: the synthetic plant of ``_plant.py`` (local moves on a 4-d grid, two controlled
+dimensions, random exploration), 10⁴ transitions, about two per state-action pair. Estimator:
+Dirichlet transitions with α = 1/S (total prior concentration 1 per pair, spread over all
+cells; with two observations per pair a larger α would let the prior outweigh the data) and
+sample-mean rewards. γ = 0.95. Actions: the solvers' default mask (supported pairs, every
+action in a state with none), passed explicitly to the baseline too.
+
+Measurements, each in its own subprocess so that peak memory figures do not mix (peak RSS
+from ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of that child; the "data + fit only" row is
+the part of every figure that is not the solver's):
+
+* data + fit only (the floor of every other row's memory),
+* plain value iteration on the mean model (``_vi.py``, the baseline),
+* DUIPI, stochastic certain-optimal at ξ = 1 (target ≤ 0.5 s),
+* full-matrix UP, stochastic certain-optimal at ξ = 1 (target ≤ 10 s, peak memory ≤ 2 GB).
+
+Run from the repository root::
+
+    .venv/bin/python bench/plant_grid.py [--side 6] [--dims 4] [--transitions 10000] [--xi 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from bench._common import print_environment
+from bench._plant import PlantGrid
+from bench._vi import default_allowed, value_iteration
+from core.estimators import DirichletTransitions, MeanRewards, fit
+
+GAMMA = 0.95
+TOL = 1e-6
+MEASUREMENTS = ("fit", "vi", "diagonal", "full")
+
+
+def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
+    """One measurement in this (child) process; returns the figures as a dict."""
+    plant = PlantGrid(args.side, args.dims, args.actions)
+    counts = plant.counts(args.transitions, np.random.default_rng(args.seed))
+    est = fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards())
+    mask = default_allowed(est.supported, plant.n_actions)
+    out: dict[str, object] = {"nnz": counts.nnz}
+    t0 = time.perf_counter()
+    if what == "vi":
+        vi = value_iteration(
+            est.P.sparse,
+            est.r_mean,
+            n_actions=plant.n_actions,
+            gamma=GAMMA,
+            p_low_rank=(est.P.row_weight, est.P.col_support),
+            allowed=mask,
+            tol=TOL,
+        )
+        out.update(nit=vi.nit, converged=vi.converged, mean_v=float(vi.v.mean()))
+    elif what in ("diagonal", "full"):
+        from core.solvers import solve
+
+        res = solve(
+            est, xi=args.xi, gamma=GAMMA, method=what, policy="stochastic", tol=TOL, allowed=mask
+        )
+        pi = np.asarray(res.policy)
+        out.update(
+            nit=res.nit,
+            converged=res.converged,
+            message=res.message,
+            stochastic_states=int(np.sum(pi.max(axis=1) < 1 - 1e-9)),
+            mean_v=float(np.asarray(res.v).mean()),
+        )
+    out["seconds"] = time.perf_counter() - t0
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--side", type=int, default=6)
+    ap.add_argument("--dims", type=int, default=4)
+    ap.add_argument("--actions", type=int, default=4)
+    ap.add_argument("--transitions", type=int, default=10_000)
+    ap.add_argument("--xi", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", choices=MEASUREMENTS, nargs="*", default=list(MEASUREMENTS))
+    ap.add_argument("--child", choices=MEASUREMENTS, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        print(json.dumps(_child(args.child, args)))
+        return
+
+    plant = PlantGrid(args.side, args.dims, args.actions)
+    print_environment("plant_grid: full-matrix UP and DUIPI on a plant-sized grid")
+    print(
+        f"# {plant.n_states} cells x {plant.n_actions} actions, {args.transitions} transitions, "
+        f"xi={args.xi}, gamma={GAMMA}, tol={TOL}, seed={args.seed}; one subprocess per row"
+    )
+    targets = {"fit": "", "vi": "(baseline)", "diagonal": "<= 0.5 s", "full": "<= 10 s, <= 2 GB"}
+    names = {
+        "fit": "data + fit only",
+        "vi": "plain value iteration",
+        "diagonal": f"DUIPI stochastic xi={args.xi:g}",
+        "full": f"full-matrix UP stochastic xi={args.xi:g}",
+    }
+    print(f"{'measurement':<32} {'seconds':>8} {'peak RSS MiB':>13}  {'target':<17} notes")
+    passthrough = [
+        f"--{k}={getattr(args, k)}"
+        for k in ("side", "dims", "actions", "transitions", "xi", "seed")
+    ]
+    for what in args.only:
+        proc = subprocess.run(
+            [sys.executable, __file__, f"--child={what}", *passthrough],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if proc.returncode != 0:
+            print(f"{names[what]:<32} failed: {proc.stderr.strip().splitlines()[-1:]}")
+            continue
+        fig = json.loads(proc.stdout.strip().splitlines()[-1])
+        notes = " ".join(
+            f"{k}={fig[k]}"
+            for k in ("nit", "converged", "stochastic_states", "mean_v", "nnz")
+            if k in fig
+        )
+        print(
+            f"{names[what]:<32} {fig['seconds']:8.3f} {fig['peak_rss_mib']:13.0f}  "
+            f"{targets[what]:<17} {notes}"
+        )
+        if "message" in fig and not fig.get("converged"):
+            print(f"    solver message: {fig['message']}")
+
+
+if __name__ == "__main__":
+    main()
