@@ -1,0 +1,267 @@
+"""One streaming pass over the log: transition counts, clipping, and what episodes did.
+
+Each canonical chunk (see :mod:`core.table`) is binned on the grid and reduced to
+:class:`~core.counts.TransitionCounts` with ``from_transitions``; chunks are added with ``+``.
+Memory is O(chunk + nnz) plus one float per step for the episodes' rewards, which the model
+check needs (the discount is only known at solve time, so returns cannot be summed here).
+
+Rules:
+    * A row is a transition if it has an action and either a successor or ``terminated``.
+      Rows without one (final observations, the last row of a recording) are dropped from
+      the counts by rule, but their state still counts as observed.
+    * Held-out episodes (see :class:`Holdout`) are left out of the counts and kept for the
+      model check.
+    * An episode's reward sequence holds every step with an action and a reward, including
+      a last step whose successor is unknown: the reward was received.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from core import table
+from core.counts import TransitionCounts
+from core.errors import SpecError
+from core.grid import Grid
+
+__all__ = ["Episodes", "Holdout", "Tally", "tally"]
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+@dataclass(frozen=True)
+class Holdout:
+    """Which episodes are held out of the fit (for an out-of-sample model check).
+
+    An episode is held out when a hash of ``(seed, episode id)`` — splitmix64, mapped to
+    [0, 1) — is below ``fraction``. The rule is per episode and needs no state, so it is the
+    same in every chunk and every pass, and reproducible from the seed.
+
+    Attributes:
+        fraction: Share of episodes held out, in [0, 1).
+        seed: Seed of the hash.
+    """
+
+    fraction: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction < 1.0:
+            msg = f"the hold-out fraction must lie in [0, 1), got {self.fraction!r}"
+            raise SpecError(msg, fraction=self.fraction)
+
+    def held_out(self, episode: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """Shape ``(n,)``: whether each episode id is held out."""
+        if self.fraction == 0.0:
+            return np.zeros(episode.shape, dtype=bool)
+        with np.errstate(over="ignore"):
+            z = episode.astype(np.uint64) + np.uint64(self.seed) * _GOLDEN + _GOLDEN
+            z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+            z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+            z = z ^ (z >> np.uint64(31))
+        return np.asarray((z >> np.uint64(11)).astype(np.float64) / 2.0**53 < self.fraction)
+
+
+@dataclass(frozen=True, eq=False)
+class Episodes:
+    """Per episode: start cell, outcome and rewards (never the states; never the raw table).
+
+    Attributes:
+        start_cell: Shape ``(E,)``; cell of the episode's first state (step 0), −1 if the log
+            has no step 0 for it.
+        terminated: Shape ``(E,)``; whether the episode ended in a terminal state (its return
+            is then complete).
+        held_out: Shape ``(E,)``; whether the episode was left out of the counts.
+        reward_indptr: Shape ``(E + 1,)``; the rewards of episode ``e`` are
+            ``rewards[reward_indptr[e]:reward_indptr[e + 1]]``, in step order.
+        rewards: Shape ``(n_steps,)``.
+    """
+
+    start_cell: NDArray[np.int64]
+    terminated: NDArray[np.bool_]
+    held_out: NDArray[np.bool_]
+    reward_indptr: NDArray[np.int64]
+    rewards: NDArray[np.float64]
+
+    @property
+    def n_episodes(self) -> int:
+        """Number of episodes E."""
+        return int(self.start_cell.size)
+
+    @property
+    def lengths(self) -> NDArray[np.int64]:
+        """Shape ``(E,)``: steps with a reward per episode."""
+        return np.diff(self.reward_indptr)
+
+    def returns(self, gamma: float) -> NDArray[np.float64]:
+        """Shape ``(E,)``: observed discounted returns ``Σ_t γ^t r_t`` over each episode's steps."""
+        step = np.arange(self.rewards.size) - np.repeat(self.reward_indptr[:-1], self.lengths)
+        weighted = self.rewards * gamma ** step.astype(np.float64)
+        return np.asarray(np.add.reduceat(weighted, self.reward_indptr[:-1]) * (self.lengths > 0))
+
+
+@dataclass(frozen=True, eq=False)
+class Tally:
+    """Everything the pass over the log collects.
+
+    Attributes:
+        counts: Transition counts of the fitted (not held-out) episodes.
+        episodes: Per-episode records.
+        rows: Rows read.
+        dropped: Rows without a transition (dropped from the counts by rule).
+        clipped: Shape ``(d,)``; state values outside the edges, per dimension (``s.*``).
+        clipped_rows: Rows with at least one clipped state value.
+        clipped_successors: Transitions whose successor had a clipped value (``ns.*``; in a
+            time series these are mostly the next row's state again).
+        clipped_actions: Continuous actions outside a binned action's edges.
+    """
+
+    counts: TransitionCounts
+    episodes: Episodes
+    rows: int
+    dropped: int
+    clipped: NDArray[np.int64]
+    clipped_rows: int
+    clipped_successors: int
+    clipped_actions: int
+
+
+@dataclass
+class _Acc:
+    counts: TransitionCounts
+    clipped: NDArray[np.int64]
+    start: dict[int, int] = field(default_factory=dict)
+    terminated: set[int] = field(default_factory=set)
+    episode_ids: list[NDArray[np.int64]] = field(default_factory=list)
+    steps: list[NDArray[np.int64]] = field(default_factory=list)
+    rewards: list[NDArray[np.float64]] = field(default_factory=list)
+    seen: int = -1
+    rows: int = 0
+    dropped: int = 0
+    clipped_rows: int = 0
+    clipped_successors: int = 0
+    clipped_actions: int = 0
+
+
+def tally(
+    chunks: Iterable[pd.DataFrame],
+    grid: Grid,
+    *,
+    holdout: Holdout | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> Tally:
+    """Reduce the canonical chunks to counts, clipping statistics and episode records.
+
+    Args:
+        chunks: Canonical chunks (episode ids dense from 0, see :mod:`core.table`).
+        grid: The grid; its dimension names select the ``s.*``/``ns.*`` columns.
+        holdout: Episodes to leave out of the counts; default none.
+        progress: Called with the number of rows read so far after each chunk.
+
+    Returns:
+        The tally.
+
+    Raises:
+        SpecError: A value the grid cannot place (an unknown action or discrete value).
+    """
+    rule = holdout or Holdout()
+    s_cols = table.state_columns(grid.names)
+    ns_cols = table.next_state_columns(grid.names)
+    acc = _Acc(TransitionCounts.empty(grid.n_cells, grid.n_actions), np.zeros(len(grid.dims), int))
+    for chunk in chunks:
+        _add_chunk(acc, chunk, grid, rule, s_cols, ns_cols)
+        if progress is not None:
+            progress(acc.rows)
+    return Tally(
+        acc.counts,
+        _episodes(acc, rule),
+        acc.rows,
+        acc.dropped,
+        acc.clipped,
+        acc.clipped_rows,
+        acc.clipped_successors,
+        acc.clipped_actions,
+    )
+
+
+def _add_chunk(
+    acc: _Acc,
+    chunk: pd.DataFrame,
+    grid: Grid,
+    rule: Holdout,
+    s_cols: list[str],
+    ns_cols: list[str],
+) -> None:
+    episode = chunk[table.EPISODE].to_numpy(dtype=np.int64)
+    step = chunk[table.STEP].to_numpy(dtype=np.int64)
+    action = chunk[table.ACTION].to_numpy(dtype=np.float64)
+    reward = chunk[table.REWARD].to_numpy(dtype=np.float64)
+    terminated = chunk[table.TERMINATED].to_numpy(dtype=bool)
+    nexts = chunk[ns_cols].to_numpy(dtype=np.float64)
+
+    cell, clipped_dims = grid.locate_dims(chunk[s_cols].to_numpy(dtype=np.float64))
+    state = cell @ grid.strides
+    acc.clipped += clipped_dims.sum(axis=0)
+    acc.clipped_rows += int(clipped_dims.any(axis=1).sum())
+    acc.rows += len(chunk)
+    if episode.size:
+        acc.seen = max(acc.seen, int(episode.max()))
+
+    first = step == 0
+    acc.start.update(zip(episode[first].tolist(), state[first].tolist(), strict=True))
+    acc.terminated.update(episode[terminated].tolist())
+
+    acted = np.isfinite(action) & np.isfinite(reward)
+    acc.episode_ids.append(episode[acted])
+    acc.steps.append(step[acted])
+    acc.rewards.append(reward[acted])
+
+    has_next = np.isfinite(nexts).all(axis=1)
+    is_transition = acted & (has_next | terminated)
+    acc.dropped += int((~is_transition).sum())
+    keep = is_transition & ~rule.held_out(episode)
+    nxt = np.zeros(int(keep.sum()), dtype=np.int64)
+    go_on = has_next[keep] & ~terminated[keep]
+    if go_on.any():
+        nxt_cells, nxt_clipped = grid.locate(nexts[keep][go_on])
+        nxt[go_on] = nxt_cells
+        acc.clipped_successors += int(nxt_clipped.sum())
+    act_idx = grid.action_index(action[keep])
+    if not grid.action.discrete:
+        a = action[keep]
+        acc.clipped_actions += int(
+            ((a < grid.action.points[0]) | (a > grid.action.points[-1])).sum()
+        )
+    acc.counts = acc.counts + TransitionCounts.from_transitions(
+        state[keep],
+        act_idx,
+        nxt,
+        reward[keep],
+        terminated[keep],
+        n_states=grid.n_cells,
+        n_actions=grid.n_actions,
+    )
+
+
+def _episodes(acc: _Acc, rule: Holdout) -> Episodes:
+    n = acc.seen + 1
+    start = np.full(n, -1, dtype=np.int64)
+    if acc.start:
+        ids = np.fromiter(acc.start.keys(), dtype=np.int64, count=len(acc.start))
+        start[ids] = np.fromiter(acc.start.values(), dtype=np.int64, count=len(acc.start))
+    terminated = np.zeros(n, dtype=bool)
+    terminated[list(acc.terminated)] = True
+    episode = np.concatenate([np.zeros(0, np.int64), *acc.episode_ids])
+    step = np.concatenate([np.zeros(0, np.int64), *acc.steps])
+    rewards = np.concatenate([np.zeros(0), *acc.rewards])
+    order = np.lexsort((step, episode))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(episode, minlength=n), out=indptr[1:])
+    return Episodes(
+        start, terminated, rule.held_out(np.arange(n, dtype=np.int64)), indptr, rewards[order]
+    )
