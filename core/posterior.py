@@ -88,22 +88,39 @@ def sample_mdps(
         )
         raise ValueError(msg)
 
-    concentration = np.zeros((n_pairs, n_cols))
-    concentration += transitions.alpha * successor_support(counts)
-    concentration[counts.rows(), counts.indices] += counts.count
-    loop_rows = np.flatnonzero(self_loop_pairs(counts, transitions))
-    loop_cols = loop_rows // counts.n_actions
+    support = transitions.alpha * successor_support(counts)
+    loop = self_loop_pairs(counts, transitions)
     posterior = reward_posterior(counts, rewards)
-
+    entry_rows = counts.rows()
     p_out = np.empty((size, n_pairs, n_cols))
     r_out = np.empty((size, n_pairs, n_cols))
-    block = max(1, _BLOCK_ELEMENTS // (n_pairs * n_cols))
-    for start in range(0, size, block):
-        stop = min(size, start + block)
-        p_out[start:stop] = _dirichlet_rows(rng, concentration, stop - start)
-        p_out[start:stop, loop_rows, :] = 0.0
-        p_out[start:stop, loop_rows, loop_cols] = 1.0
-        r_out[start:stop] = _rewards(rng, counts, posterior, stop - start)
+    # Blocks of rows and of samples keep every temporary near _BLOCK_ELEMENTS elements, also
+    # for one sample of a large MDP.
+    row_block = max(1, _BLOCK_ELEMENTS // n_cols)
+    for r0 in range(0, n_pairs, row_block):
+        r1 = min(n_pairs, r0 + row_block)
+        e0, e1 = int(counts.indptr[r0]), int(counts.indptr[r1])
+        local_rows, cols = entry_rows[e0:e1] - r0, counts.indices[e0:e1]
+        concentration = np.tile(support, (r1 - r0, 1))
+        concentration[local_rows, cols] += counts.count[e0:e1]
+        loop_rows = np.flatnonzero(loop[r0:r1])
+        loop_cols = (loop_rows + r0) // counts.n_actions
+        entries = RewardPosterior(
+            posterior.mean[e0:e1],
+            posterior.var[e0:e1],
+            posterior.dof[e0:e1],
+            posterior.background_mean,
+            posterior.background_var,
+            posterior.background_dof,
+        )
+        sample_block = max(1, _BLOCK_ELEMENTS // ((r1 - r0) * n_cols))
+        for s0 in range(0, size, sample_block):
+            s1 = min(size, s0 + sample_block)
+            p = _dirichlet_rows(rng, concentration, s1 - s0)
+            p[:, loop_rows, :] = 0.0
+            p[:, loop_rows, loop_cols] = 1.0
+            p_out[s0:s1, r0:r1] = p
+            r_out[s0:s1, r0:r1] = _rewards(rng, entries, local_rows, cols, p.shape)
     return p_out, r_out
 
 
@@ -134,22 +151,21 @@ def _dirichlet_rows(
 
 def _rewards(
     rng: np.random.Generator,
-    counts: TransitionCounts,
     posterior: RewardPosterior,
-    size: int,
+    rows: NDArray[np.int64],
+    cols: NDArray[np.int64],
+    shape: tuple[int, ...],
 ) -> NDArray[np.float64]:
-    """Mean rewards of every (s, a, s'), shape ``(size, S*A, S+1)``."""
-    shape = (size, counts.n_pairs, counts.n_states + 1)
+    """Mean rewards of a block, shape ``(size, n_rows, n_cols)``; observed at (rows, cols)."""
+    size, n_rows, n_cols = shape
     out = _draw(
         rng,
         np.array([posterior.background_mean]),
         np.array([posterior.background_var]),
         np.array([posterior.background_dof]),
-        (size, counts.n_pairs * (counts.n_states + 1)),
+        (size, n_rows * n_cols),
     ).reshape(shape)
-    out[:, counts.rows(), counts.indices] = _draw(
-        rng, posterior.mean, posterior.var, posterior.dof, (size, counts.nnz)
-    )
+    out[:, rows, cols] = _draw(rng, posterior.mean, posterior.var, posterior.dof, (size, rows.size))
     return out
 
 

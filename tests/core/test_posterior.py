@@ -3,7 +3,7 @@ import re
 import numpy as np
 import pytest
 
-from core import Estimate, EstimationError, TransitionCounts
+from core import Estimate, EstimationError, TransitionCounts, posterior
 from core.estimators import (
     DirichletTransitions,
     FrequentistTransitions,
@@ -85,6 +85,41 @@ def test_posterior_samples_have_the_means_and_variances_that_fit_reports(
     assert p.min() >= 0
     assert np.all(np.isfinite(r))
     _check_moments(p, r, fit(counts, transitions, rewards))
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5])
+def test_sampling_in_blocks_of_rows_keeps_every_row_in_its_place(
+    alpha: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Ten blocks of 20 rows, one sample per block: rows and entries must line up across
+    # blocks. The rewards differ by entry, so a shifted entry would show in the means.
+    monkeypatch.setattr(posterior, "_BLOCK_ELEMENTS", 101 * 20)
+    rng = np.random.default_rng(4)
+    n, size = 300, 200
+    counts = TransitionCounts.from_transitions(
+        rng.integers(0, 100, n),
+        rng.integers(0, 2, n),
+        rng.integers(0, 100, n),
+        rng.normal(np.arange(n) % 7, 0.1),
+        rng.random(n) < 0.05,
+        n_states=100,
+        n_actions=2,
+    )
+    rewards = NormalRewards(0.1, prior_mean=-5.0, prior_sd=1.0)
+    est = fit(counts, DirichletTransitions(alpha), rewards)
+    p, r = sample_mdps(counts, DirichletTransitions(alpha), rewards, rng, size)
+    np.testing.assert_allclose(p.sum(axis=2), 1.0, rtol=0, atol=1e-12)
+    p_fit = est.P.toarray()
+    rows, cols = counts.rows(), counts.indices
+    p_obs, p_fit_obs = p[:, rows, cols], p_fit[rows, cols]
+    se_p = np.sqrt(est.cov_scale[rows] * p_fit_obs * (1 - p_fit_obs) / size)
+    assert np.all(np.abs(p_obs.mean(axis=0) - p_fit_obs) <= Z * se_p + 1e-12)
+    r_obs = r[:, rows, cols]
+    r_fit = est.PR.toarray()[rows, cols] / p_fit_obs
+    assert np.all(np.abs(r_obs.mean(axis=0) - r_fit) <= Z * r_obs.std(axis=0) / np.sqrt(size))
+    loops = np.flatnonzero(counts.pair_counts() == 0) if alpha == 0 else np.zeros(0, int)
+    assert alpha > 0 or loops.size > 0
+    np.testing.assert_array_equal(p[:, loops, loops // 2], 1.0)
 
 
 def test_unvisited_pairs_without_prior_are_sampled_as_certain_self_loops() -> None:
