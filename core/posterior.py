@@ -27,8 +27,8 @@ __all__ = ["MAX_SAMPLE_ELEMENTS", "sample_mdps"]
 MAX_SAMPLE_ELEMENTS = 50_000_000
 """Largest ``size * S*A * (S+1)`` that :func:`sample_mdps` accepts (400 MB per array)."""
 
-# Samples are drawn in blocks of about this many elements so that the temporaries stay small
-# next to the two output arrays.
+# Rows and samples are drawn in blocks of about this many elements so that the temporaries
+# stay small next to the two output arrays.
 _BLOCK_ELEMENTS = 1 << 20
 
 
@@ -94,8 +94,7 @@ def sample_mdps(
     entry_rows = counts.rows()
     p_out = np.empty((size, n_pairs, n_cols))
     r_out = np.empty((size, n_pairs, n_cols))
-    # Blocks of rows and of samples keep every temporary near _BLOCK_ELEMENTS elements, also
-    # for one sample of a large MDP.
+    # Blocking over rows too keeps the temporaries small even for one sample of a large MDP.
     row_block = max(1, _BLOCK_ELEMENTS // n_cols)
     for r0 in range(0, n_pairs, row_block):
         r1 = min(n_pairs, r0 + row_block)
