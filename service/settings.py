@@ -1,0 +1,119 @@
+"""The service's configuration: one pydantic-settings class, read from ``SIGMAQ_*`` variables.
+
+Nothing else in SigmaQ reads ``os.environ``; the CLI's ``serve`` flags override these values by
+passing them as keyword arguments (init arguments win over the environment in pydantic-settings).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import tempfile
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+__all__ = ["Settings", "is_loopback"]
+
+_MIB = 1024 * 1024
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` names only the local machine (``localhost``, 127.0.0.0/8 or ``::1``)."""
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseSettings):
+    """Configuration of the SigmaQ service (environment variables ``SIGMAQ_<NAME>``).
+
+    ``SIGMAQ_API_KEYS`` is a comma-separated list. Construction fails fast: limits must be
+    positive, the data directory must be writable (it is created if missing), and without API
+    keys the service may bind to a loopback address only.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="SIGMAQ_", extra="forbid", frozen=True)
+
+    data_dir: Path = Field(
+        default=Path("data"),
+        description="Directory for the SQLite database and the artifacts (created if missing).",
+    )
+    host: str = Field(default="127.0.0.1", description="Address to bind.")
+    port: int = Field(
+        default=8000, ge=0, le=65535, description="TCP port to bind (0: any free port)."
+    )
+    max_upload_bytes: int = Field(
+        default=1024 * _MIB,
+        gt=0,
+        description="Largest log file accepted by POST /v1/datasets, in bytes.",
+    )
+    max_cells: int = Field(
+        default=1_000_000, gt=0, description="Largest grid (number of cells) a model may have."
+    )
+    workers: int = Field(default=2, gt=0, description="Jobs that run at the same time.")
+    executor: Literal["process", "thread"] = Field(
+        default="process",
+        description=(
+            "Where jobs run: 'process' (a process pool; the default) or 'thread' (in the "
+            "server process; for tests and tiny deployments)."
+        ),
+    )
+    inline_bytes: int = Field(
+        default=8 * _MIB,
+        ge=0,
+        description=(
+            "Uploads up to this size are parsed within the request; larger ones as a job."
+        ),
+    )
+    inline_rows: int = Field(
+        default=200_000,
+        ge=0,
+        description="Models of datasets up to this many rows are fitted within the request.",
+    )
+    chunk_rows: int = Field(
+        default=100_000, gt=0, description="Rows per chunk when reading and fitting logs."
+    )
+    api_keys: Annotated[list[SecretStr], NoDecode] = Field(
+        default_factory=list,
+        description="Accepted API keys; empty means no authentication (loopback only).",
+    )
+
+    @field_validator("api_keys", mode="before")
+    @classmethod
+    def _split_keys(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [key.strip() for key in value.split(",") if key.strip()]
+        return value
+
+    @field_validator("data_dir")
+    @classmethod
+    def _writable(cls, value: Path) -> Path:
+        path = value.expanduser().resolve()
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=path):
+                pass
+        except OSError as err:
+            msg = f"data directory {str(path)!r} must be a writable directory: {err.strerror}"
+            raise ValueError(msg) from None
+        return path
+
+    @model_validator(mode="after")
+    def _keys_or_loopback(self) -> Settings:
+        if not self.api_keys and not is_loopback(self.host):
+            msg = (
+                f"refusing to bind to {self.host!r} without API keys: set SIGMAQ_API_KEYS "
+                "(comma-separated) or bind to 127.0.0.1"
+            )
+            raise ValueError(msg)
+        return self
+
+    @property
+    def db_path(self) -> Path:
+        """Path of the SQLite metadata database."""
+        return self.data_dir / "sigmaq.sqlite3"

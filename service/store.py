@@ -1,0 +1,442 @@
+"""Metadata persistence: SQLite in WAL mode (stdlib ``sqlite3``), safe across processes.
+
+Two tables. ``resources`` holds datasets, models and policies (``kind``), each with the id of
+the resource it was made from (``parent_id``: a model's dataset, a policy's model) and of the
+job that produces its artifacts. ``jobs`` holds the job rows that workers update with their
+progress. JSON columns hold the request and the summary as the API shows them.
+
+Every call opens its own short connection, so a :class:`Store` can be shared by threads and
+re-created in worker processes from the database path alone. ``busy_timeout`` lets writers of
+several processes wait for each other instead of failing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import secrets
+import sqlite3
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "TERMINAL",
+    "JobRow",
+    "JobStatus",
+    "Kind",
+    "ResourceRow",
+    "ResourceStatus",
+    "Store",
+    "new_id",
+    "utc_now",
+]
+
+SCHEMA_VERSION = 1
+
+Kind = Literal["dataset", "model", "policy"]
+ResourceStatus = Literal["processing", "ready", "failed"]
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
+
+_PREFIX: dict[str, str] = {"dataset": "ds", "model": "md", "policy": "po", "job": "jb"}
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS resources (
+    id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    status TEXT NOT NULL,
+    parent_id TEXT REFERENCES resources(id),
+    job_id TEXT,
+    request TEXT NOT NULL,
+    summary TEXT,
+    error TEXT
+);
+CREATE INDEX IF NOT EXISTS resources_kind ON resources(kind, created_at);
+CREATE INDEX IF NOT EXISTS resources_parent ON resources(parent_id);
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    target_id TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    status TEXT NOT NULL,
+    progress REAL NOT NULL DEFAULT 0,
+    iteration INTEGER,
+    residual REAL,
+    error TEXT,
+    cancel_requested INTEGER NOT NULL DEFAULT 0,
+    started_at TEXT,
+    finished_at TEXT
+);
+CREATE INDEX IF NOT EXISTS jobs_created ON jobs(created_at);
+"""
+
+
+def new_id(kind: str) -> str:
+    """A fresh random id with the kind's prefix, e.g. ``ds_3f9a0c2e1b7d4a65``."""
+    return f"{_PREFIX[kind]}_{secrets.token_hex(8)}"
+
+
+def utc_now() -> str:
+    """The current time as an ISO 8601 UTC string with microseconds (sorts as text)."""
+    return datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+@dataclass(frozen=True)
+class ResourceRow:
+    """One dataset, model or policy.
+
+    Attributes:
+        id: Random id with prefix ``ds_``, ``md_`` or ``po_``.
+        kind: ``dataset``, ``model`` or ``policy``.
+        created_at: ISO 8601 UTC.
+        status: ``processing`` while its job runs, then ``ready`` or ``failed``.
+        parent_id: The dataset of a model, the model of a policy; None for datasets.
+        job_id: The job that produced (or produces) the artifacts, if any.
+        request: The validated request (JSON object).
+        summary: What the artifacts hold (JSON object), once ready.
+        error: A problem object (RFC 9457 members) when failed.
+    """
+
+    id: str
+    kind: Kind
+    created_at: str
+    status: ResourceStatus
+    parent_id: str | None
+    job_id: str | None
+    request: dict[str, Any]
+    summary: dict[str, Any] | None = None
+    error: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class JobRow:
+    """One job: the work that turns a resource from ``processing`` into ``ready``.
+
+    Attributes:
+        id: Random id with prefix ``jb_``.
+        kind: ``ingest``, ``fit`` or ``solve``.
+        target_id: The resource the job produces.
+        created_at: ISO 8601 UTC.
+        status: ``queued``, ``running``, ``succeeded``, ``failed`` or ``cancelled``.
+        progress: Fraction done, in [0, 1].
+        iteration: Solver iteration (solves only).
+        residual: Solver residual of the last iteration (solves only).
+        error: A problem object (RFC 9457 members) when failed or cancelled.
+        cancel_requested: Whether cancellation was asked for.
+        started_at: When a worker picked it up.
+        finished_at: When it reached a terminal status.
+    """
+
+    id: str
+    kind: str
+    target_id: str
+    created_at: str
+    status: JobStatus
+    progress: float = 0.0
+    iteration: int | None = None
+    residual: float | None = None
+    error: dict[str, Any] | None = None
+    cancel_requested: bool = False
+    started_at: str | None = None
+    finished_at: str | None = None
+
+
+def _dumps(value: dict[str, Any] | None) -> str | None:
+    return None if value is None else json.dumps(value, sort_keys=True, allow_nan=False)
+
+
+def _loads(text: str | None) -> Any:
+    return None if text is None else json.loads(text)
+
+
+def _resource(row: sqlite3.Row) -> ResourceRow:
+    return ResourceRow(
+        id=row["id"],
+        kind=row["kind"],
+        created_at=row["created_at"],
+        status=row["status"],
+        parent_id=row["parent_id"],
+        job_id=row["job_id"],
+        request=json.loads(row["request"]),
+        summary=_loads(row["summary"]),
+        error=_loads(row["error"]),
+    )
+
+
+def _job(row: sqlite3.Row) -> JobRow:
+    return JobRow(
+        id=row["id"],
+        kind=row["kind"],
+        target_id=row["target_id"],
+        created_at=row["created_at"],
+        status=row["status"],
+        progress=row["progress"],
+        iteration=row["iteration"],
+        residual=row["residual"],
+        error=_loads(row["error"]),
+        cancel_requested=bool(row["cancel_requested"]),
+        started_at=row["started_at"],
+        finished_at=row["finished_at"],
+    )
+
+
+class Store:
+    """SQLite metadata store at ``path`` (call :meth:`initialize` once per process start)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    @contextlib.contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA foreign_keys = ON")
+            conn.execute("PRAGMA busy_timeout = 30000")
+            # Per connection: with synchronous=FULL every commit is on disk before it is
+            # acknowledged, also in WAL mode.
+            conn.execute("PRAGMA synchronous = FULL")
+            yield conn
+        finally:
+            conn.close()
+
+    @contextlib.contextmanager
+    def _transaction(self) -> Iterator[sqlite3.Connection]:
+        with self._connect() as conn:
+            # IMMEDIATE takes the write lock up front, so that read-then-write sequences
+            # (status transitions) cannot interleave with another writer.
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+
+    def initialize(self) -> None:
+        """Create the schema if needed, switch to WAL, and check the schema version.
+
+        Raises:
+            RuntimeError: The database was written by a newer SigmaQ (unknown schema).
+        """
+        with self._connect() as conn:
+            # WAL (persistent in the file) lets readers (the API) run while a worker writes.
+            conn.execute("PRAGMA journal_mode = WAL")
+            # Every statement is CREATE ... IF NOT EXISTS, so running it again is harmless.
+            conn.executescript(_SCHEMA)
+        with self._transaction() as conn:
+            row = conn.execute("SELECT version FROM schema_version").fetchone()
+            if row is None:
+                conn.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
+            elif row["version"] != SCHEMA_VERSION:
+                msg = (
+                    f"database {str(self.path)!r} has schema version {row['version']}, "
+                    f"this SigmaQ expects {SCHEMA_VERSION}"
+                )
+                raise RuntimeError(msg)
+
+    def schema_version(self) -> int:
+        """The schema version recorded in the database."""
+        with self._connect() as conn:
+            return int(conn.execute("SELECT version FROM schema_version").fetchone()["version"])
+
+    # --- resources -------------------------------------------------------------------------
+
+    def insert(self, resource: ResourceRow, job: JobRow | None = None) -> None:
+        """Insert a resource (and the job that will produce it) in one transaction."""
+        with self._transaction() as conn:
+            conn.execute(
+                "INSERT INTO resources (id, kind, created_at, status, parent_id, job_id, "
+                "request, summary, error) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    resource.id,
+                    resource.kind,
+                    resource.created_at,
+                    resource.status,
+                    resource.parent_id,
+                    resource.job_id,
+                    _dumps(resource.request),
+                    _dumps(resource.summary),
+                    _dumps(resource.error),
+                ),
+            )
+            if job is not None:
+                conn.execute(
+                    "INSERT INTO jobs (id, kind, target_id, created_at, status) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (job.id, job.kind, job.target_id, job.created_at, job.status),
+                )
+
+    def get(self, kind: Kind, resource_id: str) -> ResourceRow | None:
+        """The resource of this kind and id, or None."""
+        with self._connect() as conn:
+            row = conn.execute(
+                "SELECT * FROM resources WHERE id = ? AND kind = ?", (resource_id, kind)
+            ).fetchone()
+        return None if row is None else _resource(row)
+
+    def list_resources(
+        self, kind: Kind, *, offset: int, limit: int
+    ) -> tuple[list[ResourceRow], int]:
+        """A page of resources of ``kind`` (oldest first) and the total count."""
+        with self._connect() as conn:
+            rows = conn.execute(
+                "SELECT * FROM resources WHERE kind = ? ORDER BY created_at, id LIMIT ? OFFSET ?",
+                (kind, limit, offset),
+            ).fetchall()
+            count = conn.execute(
+                "SELECT COUNT(*) AS n FROM resources WHERE kind = ?", (kind,)
+            ).fetchone()["n"]
+        return [_resource(r) for r in rows], int(count)
+
+    def dependents(self, resource_id: str) -> list[ResourceRow]:
+        """Every resource made from this one, directly or not (children before grandchildren)."""
+        with self._connect() as conn:
+            rows = conn.execute(
+                "WITH RECURSIVE dep(id, depth) AS ("
+                " SELECT id, 1 FROM resources WHERE parent_id = ?"
+                " UNION ALL SELECT r.id, dep.depth + 1 FROM resources r"
+                " JOIN dep ON r.parent_id = dep.id)"
+                " SELECT resources.* FROM resources JOIN dep USING (id)"
+                " ORDER BY dep.depth, resources.created_at, resources.id",
+                (resource_id,),
+            ).fetchall()
+        return [_resource(r) for r in rows]
+
+    def delete(self, resource_ids: list[str]) -> None:
+        """Delete these resources (given children first, or all at once) in one transaction."""
+        with self._transaction() as conn:
+            conn.execute("PRAGMA defer_foreign_keys = ON")
+            conn.executemany("DELETE FROM resources WHERE id = ?", [(i,) for i in resource_ids])
+
+    def all_ids(self) -> set[str]:
+        """The ids of every resource (start-up uses them to find orphaned artifacts)."""
+        with self._connect() as conn:
+            return {r["id"] for r in conn.execute("SELECT id FROM resources").fetchall()}
+
+    # --- jobs ------------------------------------------------------------------------------
+
+    def get_job(self, job_id: str) -> JobRow | None:
+        """The job with this id, or None."""
+        with self._connect() as conn:
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else _job(row)
+
+    def list_jobs(self, *, offset: int, limit: int) -> tuple[list[JobRow], int]:
+        """A page of jobs (oldest first) and the total count."""
+        with self._connect() as conn:
+            rows = conn.execute(
+                "SELECT * FROM jobs ORDER BY created_at, id LIMIT ? OFFSET ?", (limit, offset)
+            ).fetchall()
+            count = conn.execute("SELECT COUNT(*) AS n FROM jobs").fetchone()["n"]
+        return [_job(r) for r in rows], int(count)
+
+    def job_counts(self) -> dict[str, int]:
+        """Number of jobs per status (every status present, zero if none)."""
+        counts = dict.fromkeys(("queued", "running", "succeeded", "failed", "cancelled"), 0)
+        with self._connect() as conn:
+            for row in conn.execute("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status"):
+                counts[row["status"]] = int(row["n"])
+        return counts
+
+    def start_job(self, job_id: str) -> bool:
+        """Move a queued job to running; False if it is not queued (cancelled meanwhile)."""
+        with self._transaction() as conn:
+            cur = conn.execute(
+                "UPDATE jobs SET status = 'running', started_at = ? "
+                "WHERE id = ? AND status = 'queued' AND cancel_requested = 0",
+                (utc_now(), job_id),
+            )
+        return cur.rowcount == 1
+
+    def report_progress(
+        self, job_id: str, progress: float, iteration: int | None, residual: float | None
+    ) -> bool:
+        """Record a running job's progress; return whether cancellation was requested."""
+        with self._transaction() as conn:
+            conn.execute(
+                "UPDATE jobs SET progress = ?, iteration = ?, residual = ? "
+                "WHERE id = ? AND status = 'running'",
+                (progress, iteration, residual, job_id),
+            )
+            row = conn.execute(
+                "SELECT cancel_requested FROM jobs WHERE id = ?", (job_id,)
+            ).fetchone()
+        return row is None or bool(row["cancel_requested"])
+
+    def complete_job(
+        self,
+        job_id: str,
+        status: JobStatus,
+        *,
+        summary: dict[str, Any] | None = None,
+        error: dict[str, Any] | None = None,
+    ) -> bool:
+        """End a job and record its resource's outcome, in one transaction.
+
+        ``succeeded`` makes the target resource ``ready`` with ``summary`` (its artifacts must
+        already be in place); ``failed`` and ``cancelled`` make it ``failed`` with ``error``.
+        Returns False (and changes nothing) if the job had already ended.
+        """
+        progress = ", progress = 1" if status == "succeeded" else ""
+        with self._transaction() as conn:
+            cur = conn.execute(
+                f"UPDATE jobs SET status = ?, error = ?, finished_at = ?{progress} "
+                "WHERE id = ? AND status IN ('queued', 'running')",
+                (status, _dumps(error), utc_now(), job_id),
+            )
+            if cur.rowcount != 1:
+                return False
+            conn.execute(
+                "UPDATE resources SET status = ?, summary = ?, error = ? "
+                "WHERE job_id = ? AND status = 'processing'",
+                (
+                    "ready" if status == "succeeded" else "failed",
+                    _dumps(summary),
+                    _dumps(error),
+                    job_id,
+                ),
+            )
+        return True
+
+    def request_cancel(self, job_id: str) -> JobRow | None:
+        """Flag a job for cancellation (its worker stops at the next progress report)."""
+        with self._transaction() as conn:
+            conn.execute(
+                "UPDATE jobs SET cancel_requested = 1 "
+                "WHERE id = ? AND status IN ('queued', 'running')",
+                (job_id,),
+            )
+            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return None if row is None else _job(row)
+
+    def recover(self, error: dict[str, Any]) -> list[str]:
+        """Fail every queued or running job and its resource (start-up after a crash).
+
+        Decision: interrupted jobs are failed, not re-queued. A re-run would silently repeat
+        work the client may already have given up on, and failing says plainly what happened;
+        the client resubmits. Returns the ids of the jobs that were failed.
+        """
+        now = utc_now()
+        with self._transaction() as conn:
+            rows = conn.execute(
+                "SELECT id FROM jobs WHERE status IN ('queued', 'running')"
+            ).fetchall()
+            text = _dumps(error)
+            for row in rows:
+                conn.execute(
+                    "UPDATE jobs SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
+                    (text, now, row["id"]),
+                )
+                conn.execute(
+                    "UPDATE resources SET status = 'failed', error = ? "
+                    "WHERE job_id = ? AND status = 'processing'",
+                    (text, row["id"]),
+                )
+        return [row["id"] for row in rows]
