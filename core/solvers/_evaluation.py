@@ -1,0 +1,214 @@
+"""Exact evaluation of a fixed stochastic policy: Q^π with full-matrix or diagonal σQ^π.
+
+Full matrix (appendix eqs. 41–42). With ``Π`` the ``(S, S·A)`` policy matrix, ``P`` the mean
+transitions without the terminal column and ``M = (I − γ P Π)⁻¹``, the fixed point of
+``C = D C Dᵀ`` restricted to Q is ``Cov(Q) = M U Mᵀ``, where ``U = D_QP Cov(P) D_QPᵀ +
+D_QR Cov(R) D_QRᵀ`` is *diagonal* because Cov(P) and Cov(R) are block-diagonal per (s, a):
+``U = c · (Σp d² − (Σp d)²) + Σp² σR²`` with ``d = R + γV``. By Woodbury
+``M = I + G Π`` with ``W = (I_S − γ Π P)⁻¹`` and ``G = γ P W`` (``S·A × S``), hence
+
+    σQ²_i = U_i + 2 G[i, s_i] π_i U_i + Σ_s G[i, s]² D_s,   D_s = Σ_a π(s, a)² U(s, a),
+
+and ``Cov(V) = Π Cov(Q) Πᵀ = W diag(D) Wᵀ`` (because ``Π M = W Π``). Only ``W`` (S×S) and
+row blocks of ``G`` are ever formed; ``P`` stays sparse plus rank one.
+
+Diagonal (DUIPI, eqs. 27–30): ``σQ² = U_diag + γ² P2 σV²`` with ``σV² = Σ_a π² σQ²`` (eq. 30)
+and ``U_diag = c · (Σp d² − Σp² d²) + Σp² σR²``. For a fixed π both lines are linear, so the
+fixed point of the iteration is the solution of ``(I − γ² Π² P2) σV² = Π² U_diag``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from core.solvers._prepared import DENSE_SOLVE_MAX_STATES, Operator, Prepared
+
+__all__ = ["FULL_EVALUATION_MAX_STATES", "Values", "diagonal_values", "full_values"]
+
+# The full-matrix evaluation holds three dense S×S float64 arrays (I − γP_π, its inverse W
+# and W² / LAPACK workspace) plus one 128 MB row block of G: at S = 8000 that is
+# 3 · 512 MB + 128 MB ≈ 1.7 GB, inside the ~2 GB budget. Beyond it only the diagonal
+# evaluation is available.
+FULL_EVALUATION_MAX_STATES = 8000
+
+_G_BLOCK_BYTES = 128 * 2**20
+
+
+@dataclass(frozen=True, eq=False)
+class Values:
+    """Internal result of one exact policy evaluation (flat ``(S*A,)`` rows).
+
+    Attributes:
+        q: Shape ``(n,)``; Q^π.
+        var_q: Shape ``(n,)``; σQ² (zeros when σ was not requested).
+        v: Shape ``(S,)``; V^π.
+        var_v: Shape ``(S,)``; σV².
+        start_var: Variance of ``d0ᵀ V`` (0 without a start distribution).
+        residual: ``‖V − Π(r + γ P V)‖∞`` of the linear solve.
+    """
+
+    q: NDArray[np.float64]
+    var_q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    var_v: NDArray[np.float64]
+    start_var: float
+    residual: float
+
+
+def _backup(
+    prep: Prepared, pi: NDArray[np.float64], v: NDArray[np.float64], gamma: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Q = r + γ P V, the terminal-extended V, and the evaluation residual."""
+    v_ext = prep.extend(v)
+    q = prep.estimate.r_mean + gamma * prep.P.matvec(v_ext)
+    residual = float(np.max(np.abs(v - prep.per_state(pi * q)), initial=0.0))
+    return q, v_ext, residual
+
+
+def _second_moment(
+    prep: Prepared, q: NDArray[np.float64], v_ext: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64]:
+    """``Σ_k p_k d_k²`` per row, with ``d = R + γV`` (``Σ_k p_k d_k`` is ``q``)."""
+    est = prep.estimate
+    return np.asarray(
+        est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
+    )
+
+
+def full_values(
+    prep: Prepared,
+    pi: NDArray[np.float64],
+    gamma: float,
+    *,
+    start: NDArray[np.float64] | None = None,
+    need_sigma: bool = True,
+) -> Values:
+    """Full-matrix evaluation of the flat policy ``pi`` (shape ``(S*A,)``).
+
+    Cost O(S³ + nnz·S); only for ``S <= FULL_EVALUATION_MAX_STATES`` (the caller checks).
+    """
+    est = prep.estimate
+    s = prep.n_states
+    a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
+    r_pi = prep.per_state(pi * est.r_mean)
+    if not need_sigma:
+        v = np.asarray(np.linalg.solve(a_mat, r_pi), dtype=np.float64)
+        q, _, residual = _backup(prep, pi, v, gamma)
+        return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
+    w = np.asarray(np.linalg.inv(a_mat), dtype=np.float64)
+    v = w @ r_pi
+    q, v_ext, residual = _backup(prep, pi, v, gamma)
+    # The Dirichlet variance c·(Σp d² − (Σp d)²) is ≥ 0 exactly; rounding can make it a
+    # few ulps negative, which would poison the square roots downstream.
+    u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - q**2), 0.0)
+    u = u + est.p2_var_r
+    d = prep.per_state(pi**2 * u)
+    var_q = u * (1.0 + 2.0 * pi * _own_g(prep, w, gamma)) + _g2_times(prep, w, gamma, d)
+    var_v = (w**2) @ d
+    start_var = 0.0 if start is None else float(d @ (w.T @ start) ** 2)
+    return Values(q, np.maximum(var_q, 0.0), v, var_v, start_var, residual)
+
+
+def _g_blocks(prep: Prepared) -> list[tuple[int, int]]:
+    """Row ranges of G whose blocks stay within ``_G_BLOCK_BYTES``."""
+    n = prep.n_states * prep.n_actions
+    step = max(1, _G_BLOCK_BYTES // (8 * max(prep.n_states, 1)))
+    return [(lo, min(lo + step, n)) for lo in range(0, n, step)]
+
+
+def _g_block(
+    op: Operator, w_ext: NDArray[np.float64], low: NDArray[np.float64], lo: int, hi: int
+) -> NDArray[np.float64]:
+    """Rows ``lo:hi`` of ``P W`` (sparse rows times W plus the rank-one part)."""
+    return np.asarray(op.sparse[lo:hi] @ w_ext) + np.outer(op.row_weight[lo:hi], low)
+
+
+def _own_g(prep: Prepared, w: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """``G[i, s_i]`` for every row i, with ``G = γ P W`` (shape ``(n,)``)."""
+    # (P W)[i, s_i] = Σ_k P[i, k] W[k, s_i]: gather W's column s_i for the stored entries.
+    op = prep.P
+    s = prep.n_states
+    row_state = prep.state_of_row[op.entry_row]
+    keep = op.col < s
+    vals = np.zeros(op.data.size)
+    vals[keep] = op.data[keep] * w[op.col[keep], row_state[keep]]
+    n = prep.n_states * prep.n_actions
+    sparse_part = np.bincount(op.entry_row, weights=vals, minlength=n)
+    low = op.col_support[:s] @ w  # (S,): Σ_k c_k W[k, s'] for every s'
+    return np.asarray(gamma * (sparse_part + op.row_weight * low[prep.state_of_row]))
+
+
+def _g2_times(
+    prep: Prepared, w: NDArray[np.float64], gamma: float, d: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``Σ_s G[i, s]² d_s`` for every row i, building G in row blocks."""
+    op = prep.P
+    w_ext = np.vstack([w, np.zeros((1, prep.n_states))])
+    low = op.col_support @ w_ext
+    out = np.empty(prep.n_states * prep.n_actions)
+    for lo, hi in _g_blocks(prep):
+        block = _g_block(op, w_ext, low, lo, hi)
+        out[lo:hi] = (block**2) @ d
+    return np.asarray(gamma**2 * out)
+
+
+def _solve_policy_system(
+    prep: Prepared,
+    op: Operator,
+    weight: NDArray[np.float64],
+    factor: float,
+    rhs: NDArray[np.float64],
+    guess: NDArray[np.float64] | None,
+) -> NDArray[np.float64]:
+    """Solve ``(I − factor · Σ_a weight·op) x = rhs`` over the S non-terminal states."""
+    s = prep.n_states
+    if s <= DENSE_SOLVE_MAX_STATES:
+        a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
+        return np.asarray(np.linalg.solve(a_mat, rhs))
+    sparse, u, c = prep.sparse_policy_matrix(op, weight)
+
+    def matvec(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = np.ravel(x)
+        return np.asarray(x - factor * (sparse @ x + u * (c @ x)))
+
+    lin = spla.LinearOperator((s, s), matvec=matvec, dtype=np.float64)
+    scale = max(float(np.max(np.abs(rhs), initial=0.0)), 1e-300)
+    # GMRES on I − γP_π (spectrum in the disc |z − 1| ≤ γ) reaches 1e-13 of the right-hand
+    # side in far fewer O(nnz) products than the O(log tol / log γ) sweeps of value iteration.
+    x, _ = spla.gmres(lin, rhs, x0=guess, rtol=0.0, atol=1e-13 * scale, restart=60, maxiter=200)
+    return np.asarray(x, dtype=np.float64)
+
+
+def diagonal_values(
+    prep: Prepared,
+    pi: NDArray[np.float64],
+    gamma: float,
+    *,
+    start: NDArray[np.float64] | None = None,
+    need_sigma: bool = True,
+    guess: NDArray[np.float64] | None = None,
+) -> Values:
+    """DUIPI evaluation of the flat policy ``pi``: the fixed point of eqs. 26–30.
+
+    Cost: two linear solves with ``S×S`` sparse-plus-rank-one matrices (dense LAPACK up to
+    ``DENSE_SOLVE_MAX_STATES`` states, GMRES beyond), O(nnz + S·A) per product.
+    """
+    est = prep.estimate
+    r_pi = prep.per_state(pi * est.r_mean)
+    v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, guess)
+    q, v_ext, residual = _backup(prep, pi, v, gamma)
+    if not need_sigma:
+        return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
+    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
+    # Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0; clip the rounding as in the full evaluation.
+    u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2), 0.0)
+    u = u + est.p2_var_r
+    var_v = _solve_policy_system(prep, prep.P2, pi**2, gamma**2, prep.per_state(pi**2 * u), None)
+    var_v = np.maximum(var_v, 0.0)
+    var_q = u + gamma**2 * prep.P2.matvec(prep.extend(var_v))
+    start_var = 0.0 if start is None else float(start**2 @ var_v)
+    return Values(q, var_q, v, var_v, start_var, residual)

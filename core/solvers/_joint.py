@@ -1,0 +1,420 @@
+"""The joint iteration of Q, σQ and π (eqs. 16–18) on top of an exact policy evaluation.
+
+Every outer iteration evaluates the current policy *exactly* (its Q^π and σQ^π, the fixed point
+of ``C = D C Dᵀ`` for that π) instead of taking one Bellman sweep as Algorithm 1 does. NOTES
+item 3: the fixed point of (Q, C, π) does not depend on where the Jacobian is taken, so taking
+the inner iteration to its limit changes the path, never the point.
+
+Three schedules:
+
+- ``deterministic``: uncertainty-aware policy iteration, eq. 16. Stops when the greedy policy
+  on ``Q_u = Q − ξσQ`` is the evaluated one; a return to an earlier policy is the oscillation
+  of section 4 and ends the run with the best policy seen.
+- ``harmonic``: Λ of eq. 18 with step 1/t, as Algorithm 1. The renormalisation uses the
+  probability *before* the increment (NOTES item 1), which is what makes the row sum to 1,
+  and a row with π(s, a_max) = 1 keeps its other entries at 0 (the 0/0 case). Converges like
+  1/t: 10⁴–10⁵ iterations for a stochastic limit (NOTES item 5).
+- ``fast`` (default for stochastic policies): policy iteration first; a deterministic fixed
+  point is also the fixed point of eqs. 17–18 (Λ leaves it alone). If it oscillates, the
+  policies of the cycle name the candidate support of π, and the indifference equations
+  ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities
+  with ``scipy.optimize.root``. The result is verified against the limit condition of the
+  harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
+  adjusts the support (drops actions driven negative, adds better ones) and otherwise falls
+  back to blocks of harmonic steps, each followed by a new Newton attempt.
+
+Several fixed points (NOTES item 4: for ξ < 0 several deterministic policies can be
+self-consistent). Algorithm 1 leaves the choice to its path: its first backups see short
+horizons, and on Table 1 at ξ ≤ −3 that path leaves the tie start (action 1 everywhere) for
+action 2 in state 1, a fixed point with a higher start value. Policy iteration with exact
+evaluations never sees those short horizons, so the deterministic and fast schedules start
+it twice, from the tie start and from the greedy policy of the first backup (Q = r̄,
+σQ² = the one-step variance), and keep the fixed point with the larger start value
+``d0ᵀ Σ_a π Q_u``: a rule that is stated, not an accident of the path, and that reproduces
+Table 1. If no start reaches a fixed point, the cycle of the tie start seeds the mixing.
+
+Residual of an iteration (reported, compared with ``tol``): the fixed-point violation
+``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions, plus the linear
+solve's residual ``‖V − Π(r + γPV)‖∞``.
+
+Ties (NOTES item 4): an action ties the maximum when its Q_u is within ``TIE_RTOL`` (relative)
+of it; among tied actions the lowest index wins, explicitly. At t = 1 of the harmonic schedule
+Q = σQ = 0, so every row hands its whole mass to its lowest allowed action.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize as so
+from numpy.typing import NDArray
+
+from core.solvers._evaluation import Values
+from core.solvers._status import Status
+
+__all__ = ["TIE_RTOL", "JointOutcome", "greedy", "run_joint"]
+
+# Relative width of a tie: floating-point noise in Q_u must not decide between two actions
+# that are equal in exact arithmetic (ξ = 0 with duplicated actions, symmetric MDPs).
+TIE_RTOL = 1e-11
+
+# Harmonic steps between two Newton attempts of the fast schedule.
+_HARMONIC_BLOCK = 40
+# Support corrections tried per Newton attempt before harmonic steps take over.
+_SUPPORT_ATTEMPTS = 6
+# Up to this many unknown mixing probabilities, root() builds a finite-difference Jacobian
+# (one evaluation per unknown); beyond, Newton–Krylov needs far fewer evaluations.
+_DENSE_NEWTON_MAX = 24
+
+Evaluator = Callable[[NDArray[np.float64], bool], Values]
+
+
+@dataclass(frozen=True, eq=False)
+class JointOutcome:
+    """Result of the joint iteration (internal).
+
+    Attributes:
+        pi: Shape ``(S, A)``; the returned policy.
+        values: Its exact evaluation (with σ).
+        status: Outcome code.
+        residuals: Residual of every outer iteration.
+    """
+
+    pi: NDArray[np.float64]
+    values: Values
+    status: Status
+    residuals: list[float]
+
+
+class _BudgetExhausted(Exception):
+    """Raised inside root() callbacks when ``max_iter`` evaluations are used up."""
+
+
+def greedy(qu: NDArray[np.float64], allowed: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Per state, the lowest-index allowed action whose Q_u ties the maximum.
+
+    Args:
+        qu: Shape ``(S, A)``; ``Q − ξσQ``.
+        allowed: Shape ``(S, A)``; at least one True per row.
+
+    Returns:
+        Shape ``(S,)``; the chosen action per state.
+    """
+    masked = np.where(allowed, qu, -np.inf)
+    best = masked.max(axis=1, keepdims=True)
+    tied = masked >= best - TIE_RTOL * np.maximum(1.0, np.abs(best))
+    return np.asarray(np.argmax(tied, axis=1), dtype=np.int64)
+
+
+def fixed_point_residual(
+    qu: NDArray[np.float64], pi: NDArray[np.float64], allowed: NDArray[np.bool_]
+) -> float:
+    """``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions."""
+    best = np.where(allowed, qu, -np.inf).max(axis=1)
+    worst_used = np.where(pi > 0.0, qu, np.inf).min(axis=1)
+    return float(np.max(best - worst_used, initial=0.0))
+
+
+def _one_hot(idx: NDArray[np.int64], n_actions: int) -> NDArray[np.float64]:
+    pi = np.zeros((idx.size, n_actions))
+    pi[np.arange(idx.size), idx] = 1.0
+    return pi
+
+
+def harmonic_step(pi: NDArray[np.float64], a_max: NDArray[np.int64], t: int) -> NDArray[np.float64]:
+    """Λ(π, Q, t) of eq. 18 for every state at once (returns a new array).
+
+    Args:
+        pi: Shape ``(S, A)``; the current policy.
+        a_max: Shape ``(S,)``; the greedy action on Q_u per state.
+        t: The iteration counter (step 1/t).
+    """
+    rows = np.arange(pi.shape[0])
+    old = pi[rows, a_max]
+    new = old + np.minimum(1.0 / t, 1.0 - old)
+    # Eq. 18 scales the other actions by (1 − π_new(a_max)) / (1 − π_old(a_max)); where
+    # π_old(a_max) = 1 they are already 0 and stay 0 (the 0/0 guard of NOTES item 1).
+    denom = 1.0 - old
+    scale = np.divide(1.0 - new, denom, out=np.zeros_like(denom), where=denom > 0.0)
+    out = pi * scale[:, None]
+    out[rows, a_max] = new
+    return out
+
+
+class _Driver:
+    """Bookkeeping shared by the schedules: evaluation budget, residuals, callback, best π."""
+
+    def __init__(
+        self,
+        evaluator: Evaluator,
+        allowed: NDArray[np.bool_],
+        xi: float,
+        max_iter: int,
+        start: NDArray[np.float64],
+        callback: Callable[[int, float], None] | None,
+    ) -> None:
+        self.evaluator = evaluator
+        self.allowed = allowed
+        self.xi = xi
+        self.max_iter = max_iter
+        self.start = start
+        self.callback = callback
+        self.shape = allowed.shape
+        # At ξ = 0 the policy does not depend on σ: iterate on Q alone, add σ at the end.
+        self.need_sigma = xi != 0.0
+        self.residuals: list[float] = []
+        self.best: tuple[float, NDArray[np.float64], Values] | None = None
+
+    def evaluate(self, pi: NDArray[np.float64]) -> tuple[Values, NDArray[np.float64], float]:
+        """Evaluate ``pi`` (one outer iteration); returns values, Q_u ``(S, A)``, residual."""
+        if len(self.residuals) >= self.max_iter:
+            raise _BudgetExhausted
+        values = self.evaluator(pi.ravel(), self.need_sigma)
+        qu = (values.q - self.xi * np.sqrt(values.var_q)).reshape(self.shape)
+        residual = fixed_point_residual(qu, pi, self.allowed) + values.residual
+        self.residuals.append(residual)
+        performance = self.performance(pi, qu)
+        if self.best is None or performance > self.best[0]:
+            self.best = (performance, pi, values)
+        if self.callback is not None:
+            self.callback(len(self.residuals), residual)
+        return values, qu, residual
+
+    def performance(self, pi: NDArray[np.float64], qu: NDArray[np.float64]) -> float:
+        """The start value ``d0ᵀ Σ_a π Q_u`` that ranks candidate policies."""
+        return float(self.start @ (pi * qu).sum(axis=1))
+
+    def outcome(self, pi: NDArray[np.float64], values: Values, status: Status) -> JointOutcome:
+        """Package ``pi`` with an evaluation that includes σ."""
+        if not self.need_sigma:
+            values = self.evaluator(pi.ravel(), True)
+        return JointOutcome(pi, values, status, self.residuals)
+
+    def best_outcome(self, status: Status) -> JointOutcome:
+        """The best policy evaluated so far (by ``d0ᵀ Σ_a π Q_u``)."""
+        if self.best is None:
+            msg = "no policy was evaluated (max_iter must be at least 1)"
+            raise RuntimeError(msg)
+        _, pi, values = self.best
+        return self.outcome(pi, values, status)
+
+
+def run_joint(
+    evaluator: Evaluator,
+    allowed: NDArray[np.bool_],
+    *,
+    xi: float,
+    schedule: str,
+    tol: float,
+    max_iter: int,
+    start: NDArray[np.float64],
+    first_qu: NDArray[np.float64],
+    callback: Callable[[int, float], None] | None,
+) -> JointOutcome:
+    """Run the joint iteration with one of the schedules described in the module docstring.
+
+    Args:
+        evaluator: ``(pi_flat, need_sigma) -> Values``, an exact policy evaluation.
+        allowed: Shape ``(S, A)``; allowed actions (≥ 1 per row).
+        xi: ξ.
+        schedule: ``"deterministic"``, ``"harmonic"`` or ``"fast"``.
+        tol: Residual below which the iteration has converged.
+        max_iter: Maximum number of policy evaluations.
+        start: Shape ``(S,)``; start distribution, ranks candidate policies.
+        first_qu: Shape ``(S, A)``; ``Q_u`` after Algorithm 1's (or 2's) first backup, which
+            decides its second step; its greedy policy is the second policy-iteration start.
+        callback: Called as ``callback(iteration, residual)`` after every evaluation.
+
+    Returns:
+        The outcome.
+    """
+    driver = _Driver(evaluator, allowed, xi, max_iter, start, callback)
+    if schedule == "harmonic":
+        return _harmonic(driver, tol, first_qu)
+    # Two starts (see the module docstring): the tie start of Algorithm 1 (every state on
+    # its lowest allowed action) and the greedy policy on Algorithm 1's first backup.
+    starts = [greedy(np.zeros(allowed.shape), allowed)]
+    myopic = greedy(first_qu, allowed)
+    if not np.array_equal(myopic, starts[0]):
+        starts.append(myopic)
+    runs = []
+    try:
+        for idx in starts:
+            runs.append(_policy_iteration(driver, tol, idx))
+    except _BudgetExhausted:
+        return driver.best_outcome(Status.MAX_ITERATIONS)
+    fixed = [run for run in runs if run[2] == Status.CONVERGED]
+    if fixed:
+        # Several self-consistent policies (ξ < 0, NOTES item 4): keep the best start value
+        # d0ᵀ Σ_a π Q_u; on equal values the earlier start (the tie start) wins.
+        best = fixed[0]
+        for run in fixed[1:]:
+            if run[3] > best[3] + TIE_RTOL * max(1.0, abs(best[3])):
+                best = run
+        return driver.outcome(best[0], best[1], Status.CONVERGED)
+    if schedule == "deterministic":
+        return driver.best_outcome(Status.OSCILLATING)
+    return _mix(driver, tol, runs[0][4])
+
+
+def _policy_iteration(
+    driver: _Driver, tol: float, idx: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], Values, Status, float, list[NDArray[np.int64]]]:
+    """Eq. 16 from the deterministic policy ``idx``, every policy evaluated exactly.
+
+    Stops when the evaluated policy is its own greedy policy (ties to the lowest index) and
+    the residual is within ``tol``; a greedy policy seen before is an oscillation.
+
+    Returns:
+        The last π, its values, the status, its start value ``d0ᵀ Σ_a π Q_u`` and, for an
+        oscillation, the policies of the cycle.
+    """
+    n_actions = driver.shape[1]
+    seen: list[NDArray[np.int64]] = []
+    while True:
+        pi = _one_hot(idx, n_actions)
+        values, qu, residual = driver.evaluate(pi)
+        new = greedy(qu, driver.allowed)
+        if residual <= tol and np.array_equal(new, idx):
+            return pi, values, Status.CONVERGED, driver.performance(pi, qu), []
+        seen.append(idx)
+        for k, old in enumerate(seen):
+            if np.array_equal(old, new):
+                return pi, values, Status.OSCILLATING, -np.inf, seen[k:]
+        idx = new
+
+
+def _harmonic(driver: _Driver, tol: float, first_qu: NDArray[np.float64]) -> JointOutcome:
+    """Algorithm 1's harmonic schedule: π uniform, Λ with step 1/t.
+
+    Steps 1 and 2 are Algorithm 1's own: at t = 1 Q = σQ = 0 (all tie, the lowest allowed
+    action takes the whole mass), at t = 2 the greedy action on its first backup
+    ``first_qu``. From t = 3 on, each π is evaluated exactly (the inner iteration taken to
+    its limit, NOTES item 3), so the path keeps Algorithm 1's start and its 1/t steps.
+    """
+    allowed = driver.allowed
+    uniform = allowed / allowed.sum(axis=1, keepdims=True)
+    pi = harmonic_step(uniform, greedy(np.zeros(driver.shape), allowed), 1)
+    pi = harmonic_step(pi, greedy(first_qu, allowed), 2)
+    t = 2
+    try:
+        while True:
+            values, qu, residual = driver.evaluate(pi)
+            if residual <= tol:
+                return driver.outcome(pi, values, Status.CONVERGED)
+            t += 1
+            pi = harmonic_step(pi, greedy(qu, allowed), t)
+    except _BudgetExhausted:
+        pass
+    # The last Λ step produced a π that was never evaluated: evaluate it outside the budget,
+    # so that the returned Q and σQ belong to the returned π.
+    final = driver.evaluator(pi.ravel(), True)
+    return JointOutcome(pi, final, Status.MAX_ITERATIONS, driver.residuals)
+
+
+def _mix(driver: _Driver, tol: float, cycle: list[NDArray[np.int64]]) -> JointOutcome:
+    """The fast schedule after an oscillation: Newton on the indifference equations."""
+    n_actions = driver.shape[1]
+    pi = np.mean([_one_hot(idx, n_actions) for idx in cycle], axis=0)
+    support = pi > 0.0
+    t = len(cycle) + 1
+    try:
+        while True:
+            found = _newton(driver, tol, pi, support)
+            if found is not None:
+                return driver.outcome(found[0], found[1], Status.CONVERGED)
+            # Newton failed on this support: harmonic steps move π toward the limit and
+            # record which actions are still chosen, which is the next support guess.
+            hits = np.zeros(driver.shape, dtype=bool)
+            for k in range(_HARMONIC_BLOCK):
+                values, qu, residual = driver.evaluate(pi)
+                if residual <= tol:
+                    return driver.outcome(pi, values, Status.CONVERGED)
+                a_max = greedy(qu, driver.allowed)
+                if k >= _HARMONIC_BLOCK // 2:
+                    hits[np.arange(a_max.size), a_max] = True
+                t += 1
+                pi = harmonic_step(pi, a_max, t)
+            support = hits
+    except _BudgetExhausted:
+        return driver.best_outcome(Status.MAX_ITERATIONS)
+
+
+def _newton(
+    driver: _Driver, tol: float, pi0: NDArray[np.float64], support: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], Values] | None:
+    """Solve the indifference equations on ``support``; verify; adjust the support."""
+    for _ in range(_SUPPORT_ATTEMPTS):
+        pi, values, qu = _solve_indifference(driver, pi0, support)
+        residual = fixed_point_residual(qu, pi, driver.allowed) + values.residual
+        if residual <= tol and np.all(pi >= 0.0):
+            return pi, values
+        new_support = support & (pi > 0.0)
+        best = np.where(driver.allowed, qu, -np.inf).max(axis=1, keepdims=True)
+        slack = tol + TIE_RTOL * np.maximum(1.0, np.abs(best))
+        # Actions outside the support that beat the supported ones join it.
+        used_min = np.where(new_support, qu, np.inf).min(axis=1, keepdims=True)
+        new_support |= driver.allowed & (qu > used_min + slack)
+        empty = ~new_support.any(axis=1)
+        if np.any(empty):
+            idx = greedy(qu, driver.allowed)
+            new_support[empty, idx[empty]] = True
+        if np.array_equal(new_support, support):
+            return None
+        support = new_support
+        pi0 = np.where(support, np.maximum(pi, 0.0), 0.0)
+        sums = pi0.sum(axis=1, keepdims=True)
+        pi0 = np.where(
+            sums > 0.0,
+            pi0 / np.where(sums > 0.0, sums, 1.0),
+            support / support.sum(1, keepdims=True),
+        )
+    return None
+
+
+def _solve_indifference(
+    driver: _Driver, pi0: NDArray[np.float64], support: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], Values, NDArray[np.float64]]:
+    """Root of ``Q_u(s, a) − Q_u(s, a_last) = 0`` over supported a of the mixed states.
+
+    Unknowns are π(s, a) of every supported action except the last one of its state, whose
+    probability is 1 minus the others; states with one supported action play it for sure.
+    """
+    n_states, n_actions = driver.shape
+    counts = support.sum(axis=1)
+    last = n_actions - 1 - np.argmax(support[:, ::-1], axis=1)
+    free = support.copy()
+    free[np.arange(n_states), last] = False
+    free_s, free_a = np.nonzero(free)
+    base = np.zeros(driver.shape)
+    single = counts == 1
+    base[np.nonzero(single)[0], last[single]] = 1.0
+    weights = np.where(support, pi0, 0.0)
+    weights = weights / np.maximum(weights.sum(axis=1, keepdims=True), 1e-300)
+    x0 = weights[free_s, free_a]
+
+    def build(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        pi = base.copy()
+        pi[free_s, free_a] = x
+        mixed = counts > 1
+        rest = 1.0 - np.bincount(free_s, weights=x, minlength=n_states)
+        pi[np.nonzero(mixed)[0], last[mixed]] = rest[mixed]
+        return pi
+
+    def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        _, qu, _ = driver.evaluate(build(x))
+        return np.asarray(qu[free_s, free_a] - qu[free_s, last[free_s]])
+
+    if x0.size:
+        if x0.size <= _DENSE_NEWTON_MAX:
+            sol = so.root(fun, x0, method="hybr", options={"xtol": 1e-13})
+        else:
+            sol = so.root(fun, x0, method="krylov", options={"fatol": 1e-12})
+        x = np.asarray(sol.x, dtype=np.float64)
+    else:
+        x = x0
+    pi = build(x)
+    values, qu, _ = driver.evaluate(pi)
+    return pi, values, qu

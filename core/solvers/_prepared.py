@@ -1,0 +1,160 @@
+"""Per-solve precomputation of an :class:`Estimate`'s operators and policy-weighted matrices.
+
+Everything a solve needs many times (the successor operators restricted to the non-terminal
+columns, the row → state map, the entry → state map) is derived once here, so that one policy
+evaluation costs a handful of vectorised passes over the ``nnz`` stored entries and no scipy
+object construction on small problems.
+
+Shapes: rows ``r = s * A + a`` (``n = S*A``); successor columns ``0 .. S`` with ``S`` the
+absorbing terminal state. Value vectors of shape ``(S,)`` are extended by a terminal 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from core.estimate import Estimate, SparseRankOne
+
+__all__ = ["DENSE_SOLVE_MAX_STATES", "Prepared", "prepare"]
+
+# Up to this many states, S×S policy matrices are formed densely and solved by LAPACK: at
+# S = 1500 one dense solve takes ~40 ms and 18 MB, cheaper than any Krylov iteration over a
+# scipy operator; beyond it the diagonal method works on sparse matrices only.
+DENSE_SOLVE_MAX_STATES = 1500
+
+
+@dataclass(frozen=True, eq=False)
+class Operator:
+    """A :class:`SparseRankOne` split for policy weighting (internal).
+
+    Attributes:
+        data: Shape ``(nnz,)``; stored entries of the sparse part.
+        col: Shape ``(nnz,)``; their successor columns in ``[0, S]``.
+        entry_row: Shape ``(nnz,)``; their rows ``s*A + a``.
+        sparse: The original CSR part, shape ``(n, S+1)``.
+        row_weight: Shape ``(n,)``; the rank-one part's row weights.
+        col_support: Shape ``(S+1,)``; the rank-one part's columns.
+    """
+
+    data: NDArray[np.float64]
+    col: NDArray[np.int64]
+    entry_row: NDArray[np.int64]
+    sparse: sp.csr_array
+    row_weight: NDArray[np.float64]
+    col_support: NDArray[np.float64]
+
+    def matvec(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``M @ x`` for ``x`` of shape ``(S+1,)`` or ``(S+1, k)``."""
+        low_rank = self.col_support @ x
+        if x.ndim == 1:
+            return np.asarray(self.sparse @ x) + self.row_weight * low_rank
+        return np.asarray(self.sparse @ x) + np.outer(self.row_weight, low_rank)
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """An estimate's data in the form the solvers iterate on (internal).
+
+    Attributes:
+        estimate: The estimate itself (row reductions are read from it).
+        n_states: S.
+        n_actions: A.
+        state_of_row: Shape ``(n,)``; ``r // A``.
+        P: The mean transition operator.
+        P2: The squared-probability operator (DUIPI's ``Σ p² x``).
+        PR: The ``p * R`` operator.
+        P2R: The ``p² * R`` operator.
+    """
+
+    estimate: Estimate
+    n_states: int
+    n_actions: int
+    state_of_row: NDArray[np.int64]
+    P: Operator
+    P2: Operator
+    PR: Operator
+    P2R: Operator
+
+    def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""
+        out = np.zeros(self.n_states + 1)
+        out[: self.n_states] = v
+        return out
+
+    def per_state(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Sum a row vector ``(n,)`` over the actions of each state, giving ``(S,)``."""
+        return np.asarray(x.reshape(self.n_states, self.n_actions).sum(axis=1))
+
+    def dense_policy_matrix(self, op: Operator, weight: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``Σ_a weight(s,a) · op[(s,a), s']`` as a dense ``(S, S)`` array (terminal dropped).
+
+        Args:
+            op: The operator to weight (``P`` with ``π``, ``P2`` with ``π²``).
+            weight: Shape ``(n,)``; per-row weights.
+
+        Returns:
+            The dense ``(S, S)`` policy matrix; only for ``S <= DENSE_SOLVE_MAX_STATES`` and
+            the full method's size limit (an O(S²) array).
+        """
+        s = self.n_states
+        keys = self.state_of_row[op.entry_row] * (s + 1) + op.col
+        flat = np.bincount(keys, weights=op.data * weight[op.entry_row], minlength=s * (s + 1))
+        out: NDArray[np.float64] = flat.astype(np.float64).reshape(s, s + 1)[:, :s]
+        low = self.per_state(weight * op.row_weight)
+        if np.any(low):
+            out = out + np.outer(low, op.col_support[:s])
+        return np.asarray(out)
+
+    def sparse_policy_matrix(
+        self, op: Operator, weight: NDArray[np.float64]
+    ) -> tuple[sp.csr_array, NDArray[np.float64], NDArray[np.float64]]:
+        """The policy matrix of :meth:`dense_policy_matrix` as sparse plus rank one.
+
+        Returns:
+            ``(sparse, u, c)`` with the matrix ``sparse + outer(u, c)``, ``sparse`` of shape
+            ``(S, S)``, ``u`` and ``c`` of shape ``(S,)``.
+        """
+        s = self.n_states
+        keep = op.col < s
+        sparse = sp.csr_array(
+            (
+                op.data[keep] * weight[op.entry_row[keep]],
+                (self.state_of_row[op.entry_row[keep]], op.col[keep]),
+            ),
+            shape=(s, s),
+        )
+        return sparse, self.per_state(weight * op.row_weight), op.col_support[:s].copy()
+
+
+def _operator(op: SparseRankOne) -> Operator:
+    csr = sp.csr_array(op.sparse)
+    csr.sum_duplicates()
+    n_rows = csr.shape[0]
+    entry_row = np.repeat(np.arange(n_rows, dtype=np.int64), np.diff(csr.indptr))
+    return Operator(
+        data=np.asarray(csr.data, dtype=np.float64),
+        col=np.asarray(csr.indices, dtype=np.int64),
+        entry_row=entry_row,
+        sparse=csr,
+        row_weight=np.asarray(op.row_weight, dtype=np.float64),
+        col_support=np.asarray(op.col_support, dtype=np.float64),
+    )
+
+
+def prepare(estimate: Estimate) -> Prepared:
+    """Derive the per-solve structures of ``estimate`` (O(nnz + S·A))."""
+    n_actions = estimate.n_actions
+    return Prepared(
+        estimate=estimate,
+        n_states=estimate.n_states,
+        n_actions=n_actions,
+        state_of_row=np.arange(estimate.n_pairs, dtype=np.int64) // n_actions,
+        P=_operator(estimate.P),
+        P2=_operator(estimate.P2),
+        PR=_operator(estimate.PR),
+        P2R=_operator(estimate.P2R),
+    )

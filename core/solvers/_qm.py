@@ -1,0 +1,129 @@
+"""DUIPI with Q-modification (DUIPI-QM, paper section 7.2).
+
+The backup uses the *modified* value ``V(s) = (Q − ξσQ)(s, π(s))`` with π greedy on
+``Q − ξσQ`` (lowest index on ties) and ``σV(s) = σQ(s, π(s))``; σQ follows the DUIPI update
+of eqs. 27–28 with ``d = R + γV``. The resulting Q mixes rewards and uncertainties, so it is
+no value function of π: :func:`~core.solvers.solve` reports the real Q/σQ of the chosen π in
+its ``evaluation``.
+
+Convergence: the paper keeps Q and σQ bounded "by choosing ξ + γ < 1", read here as
+``|ξ| + γ < 1`` (NOTES item 7; a negative ξ adds ``|ξ|σ`` per backup). The condition is only
+a heuristic, so divergence is detected rather than trusted: a run stops as diverged when Q or
+σQ becomes non-finite or exceeds ``DIVERGENCE_FACTOR`` times the scale of the problem,
+``(max |r| + max σ_one-step) / (1 − γ)``, which no convergent run approaches.
+
+Residual of a sweep: ``max(‖Q' − Q‖∞, ‖σQ' − σQ‖∞)`` (value-iteration style).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from core.solvers._joint import greedy
+from core.solvers._prepared import Prepared
+from core.solvers._status import Status
+
+__all__ = ["DIVERGENCE_FACTOR", "QMOutcome", "run_qm"]
+
+DIVERGENCE_FACTOR = 1e6
+
+
+@dataclass(frozen=True, eq=False)
+class QMOutcome:
+    """Result of the DUIPI-QM iteration (internal).
+
+    Attributes:
+        q: Shape ``(n,)``; the modified Q.
+        var_q: Shape ``(n,)``; its σQ².
+        action: Shape ``(S,)``; the greedy action per state.
+        status: Outcome code.
+        residuals: Residual of every sweep.
+    """
+
+    q: NDArray[np.float64]
+    var_q: NDArray[np.float64]
+    action: NDArray[np.int64]
+    status: Status
+    residuals: list[float]
+
+
+def _sigma_update(
+    prep: Prepared,
+    q_new: NDArray[np.float64],
+    v: NDArray[np.float64],
+    var_v: NDArray[np.float64],
+    gamma: float,
+) -> NDArray[np.float64]:
+    """Eq. 27 with ``d = R + γV``: ``c(Σpd² − Σp²d²) + Σp²σR² + γ² Σp² σV²``."""
+    est = prep.estimate
+    v_ext = prep.extend(v)
+    second = est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
+    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
+    u = np.maximum(est.cov_scale * (second - p2d2), 0.0) + est.p2_var_r
+    return np.asarray(u + gamma**2 * prep.P2.matvec(prep.extend(var_v)))
+
+
+def run_qm(
+    prep: Prepared,
+    allowed: NDArray[np.bool_],
+    *,
+    xi: float,
+    gamma: float,
+    tol: float,
+    max_iter: int,
+    callback: Callable[[int, float], None] | None,
+) -> QMOutcome:
+    """Iterate DUIPI-QM from Q = σQ = 0 until the sweep residual is below ``tol``.
+
+    Args:
+        prep: The prepared estimate.
+        allowed: Shape ``(S, A)``; allowed actions.
+        xi: ξ.
+        gamma: γ.
+        tol: Sweep residual at which the run has converged.
+        max_iter: Maximum number of sweeps.
+        callback: Called as ``callback(sweep, residual)`` after every sweep.
+
+    Returns:
+        The outcome (the last finite iterate when the run diverged).
+    """
+    est = prep.estimate
+    n_states, n_actions = allowed.shape
+    q = np.zeros(est.n_pairs)
+    var_q = np.zeros(est.n_pairs)
+    one_step = np.maximum(est.cov_scale * (est.r2_mean - est.p2r2), 0.0) + est.p2_var_r
+    scale = np.max(np.abs(est.r_mean), initial=0.0) + np.sqrt(np.max(one_step, initial=0.0))
+    bound = DIVERGENCE_FACTOR * max(float(scale) / (1.0 - gamma), 1.0)
+    residuals: list[float] = []
+    status = Status.MAX_ITERATIONS
+    base = np.arange(n_states) * n_actions
+    action = greedy(np.zeros(allowed.shape), allowed)
+    for sweep in range(1, max_iter + 1):
+        qu = (q - xi * np.sqrt(var_q)).reshape(n_states, n_actions)
+        action = greedy(qu, allowed)
+        rows = base + action
+        v = qu.ravel()[rows]
+        q_new = est.r_mean + gamma * prep.P.matvec(prep.extend(v))
+        var_new = _sigma_update(prep, q_new, v, var_q[rows], gamma)
+        residual = float(
+            max(np.max(np.abs(q_new - q)), np.max(np.abs(np.sqrt(var_new) - np.sqrt(var_q))))
+        )
+        residuals.append(residual)
+        if callback is not None:
+            callback(sweep, residual)
+        too_large = not (np.all(np.isfinite(q_new)) and np.all(np.isfinite(var_new)))
+        too_large = too_large or max(np.max(np.abs(q_new)), np.sqrt(np.max(var_new))) > bound
+        if too_large:
+            status = Status.DIVERGED
+            break
+        q, var_q = q_new, var_new
+        if residual <= tol:
+            status = Status.CONVERGED
+            qu = (q - xi * np.sqrt(var_q)).reshape(n_states, n_actions)
+            action = greedy(qu, allowed)
+            break
+    return QMOutcome(q, var_q, action, status, residuals)

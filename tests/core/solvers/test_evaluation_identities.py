@@ -1,0 +1,104 @@
+"""The scalable evaluations against dense linear algebra and the literal Algorithm 1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.solvers import evaluate
+from tests.core.solvers import literal_algorithm1 as literal
+from tests.core.solvers._mdps import DenseMDP, dense_evaluation, random_mdp
+
+TOL = 1e-8
+CASES = [(seed, alpha) for seed in range(4) for alpha in (0.0, 0.7)]
+
+
+def _mdp(seed: int, alpha: float, n_states: int = 3, n_actions: int = 2) -> DenseMDP:
+    return random_mdp(np.random.default_rng(seed), n_states, n_actions, alpha=alpha)
+
+
+def _policy(seed: int, n_states: int, n_actions: int) -> np.ndarray:
+    return np.random.default_rng(100 + seed).dirichlet(np.ones(n_actions), size=n_states)
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_full_evaluation_equals_dense_m_u_mt(seed: int, alpha: float) -> None:
+    mdp = _mdp(seed, alpha, n_states=4, n_actions=3)
+    pi = _policy(seed, 4, 3)
+    q, cov_q, big_pi = dense_evaluation(mdp, pi, 0.9)
+    result = evaluate(mdp.estimate, pi, gamma=0.9)
+    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel() ** 2, np.diag(cov_q), atol=TOL, rtol=0)
+    cov_v = big_pi @ cov_q @ big_pi.T
+    np.testing.assert_allclose(result.sigma_v**2, np.diag(cov_v), atol=TOL, rtol=0)
+    d0 = np.full(4, 0.25)
+    assert result.start_expected == pytest.approx(d0 @ big_pi @ q, abs=TOL)
+    assert result.start_sigma**2 == pytest.approx(d0 @ cov_v @ d0, abs=TOL)
+
+
+def test_full_start_sigma_uses_the_covariance_across_states() -> None:
+    mdp = _mdp(7, 0.5, n_states=4, n_actions=2)
+    pi = _policy(7, 4, 2)
+    d0 = np.array([0.1, 0.2, 0.3, 0.4])
+    _, cov_q, big_pi = dense_evaluation(mdp, pi, 0.8)
+    cov_v = big_pi @ cov_q @ big_pi.T
+    result = evaluate(mdp.estimate, pi, gamma=0.8, start=d0)
+    assert result.start_sigma == pytest.approx(np.sqrt(d0 @ cov_v @ d0), abs=TOL)
+    assert result.start_sigma != pytest.approx(np.sqrt(d0**2 @ np.diag(cov_v)), abs=1e-3)
+    assert result.start_guaranteed(2.0) == pytest.approx(
+        result.start_expected - 2.0 * result.start_sigma, abs=1e-12
+    )
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES[:4])
+def test_full_evaluation_equals_literal_algorithm_1(seed: int, alpha: float) -> None:
+    mdp = _mdp(seed, alpha, n_states=2, n_actions=2)
+    pi = _policy(seed, 2, 2)
+    q, cov_q = literal.policy_evaluation(
+        mdp.p, mdp.r, mdp.var_r, mdp.cov_scale, pi, gamma=0.8, sweeps=250
+    )
+    result = evaluate(mdp.estimate, pi, gamma=0.8)
+    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel(), np.sqrt(np.diag(cov_q)), atol=TOL, rtol=0)
+
+
+def _dense_duipi(mdp: DenseMDP, pi: np.ndarray, gamma: float, sweeps: int) -> tuple:
+    """Eqs. 26–30 iterated densely from Q = σQ = 0 for a fixed π."""
+    p, r = mdp.p, mdp.r
+    n_states = mdp.n_states
+    q = np.zeros(p.shape[0])
+    var_q = np.zeros(p.shape[0])
+    for _ in range(sweeps):
+        v = np.append((pi * q.reshape(n_states, -1)).sum(axis=1), 0.0)
+        var_v = np.append((pi**2 * var_q.reshape(n_states, -1)).sum(axis=1), 0.0)
+        d = r + gamma * v
+        var_p = mdp.cov_scale[:, None] * p * (1.0 - p)  # the diagonal of Cov(P)
+        q = (p * d).sum(axis=1)
+        var_q = ((gamma * p) ** 2 * var_v + d**2 * var_p + p**2 * mdp.var_r).sum(axis=1)
+    return q, var_q, v[:-1], var_v[:-1]
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
+    seed: int, alpha: float
+) -> None:
+    mdp = _mdp(seed, alpha, n_states=4, n_actions=3)
+    pi = _policy(seed, 4, 3)
+    q, var_q, v, var_v = _dense_duipi(mdp, pi, 0.85, sweeps=400)
+    result = evaluate(mdp.estimate, pi, gamma=0.85, method="diagonal")
+    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel() ** 2, var_q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.v, v, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_v**2, var_v, atol=TOL, rtol=0)
+    d0 = np.full(4, 0.25)
+    assert result.start_sigma**2 == pytest.approx(d0**2 @ var_v, abs=TOL)
+
+
+def test_diagonal_sigma_is_smaller_than_full_where_pairs_share_successors() -> None:
+    # Two actions of one state lead to the same successors: the full covariance sees the
+    # shared uncertainty of V, DUIPI drops the cross terms (NOTES item 9).
+    mdp = _mdp(11, 1.0, n_states=3, n_actions=2)
+    pi = _policy(11, 3, 2)
+    full = evaluate(mdp.estimate, pi, gamma=0.95)
+    diagonal = evaluate(mdp.estimate, pi, gamma=0.95, method="diagonal")
+    assert np.all(diagonal.sigma_v < full.sigma_v)
