@@ -1,0 +1,109 @@
+"""The joint iteration (eqs. 16–18) against the literal Algorithm 1 on small random MDPs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.solvers import Status, evaluate, solve
+from tests.core.solvers import literal_algorithm1 as literal
+from tests.core.solvers._mdps import random_mdp
+
+
+def _mdp(seed: int):
+    return random_mdp(np.random.default_rng(seed), 2, 2, alpha=0.5, max_count=4)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_deterministic_limits_equal_the_literal_algorithm_to_1e_8(seed: int) -> None:
+    mdp = _mdp(seed)
+    q, sigma, pi = literal.joint_iteration(
+        mdp.p, mdp.r, mdp.var_r, mdp.cov_scale, -0.5, 0.8, sweeps=600
+    )
+    if not np.all((pi == 0) | (pi == 1)):
+        pytest.fail(f"the literal limit is stochastic for seed {seed}: {pi}")
+    result = solve(mdp.estimate, xi=-0.5, gamma=0.8)
+    np.testing.assert_array_equal(result.policy, pi)
+    np.testing.assert_allclose(result.q.ravel(), q, atol=1e-8, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel(), sigma, atol=1e-8, rtol=0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_stochastic_limits_match_the_literal_schedule(seed: int) -> None:
+    mdp = _mdp(seed)
+    xi = 2.0
+    result = solve(mdp.estimate, xi=xi, gamma=0.8)
+    assert result.converged, result.message
+    # The returned Q and σQ are the literal covariance fixed point of the returned π ...
+    q, cov_q = literal.policy_evaluation(
+        mdp.p, mdp.r, mdp.var_r, mdp.cov_scale, result.policy, 0.8, sweeps=300
+    )
+    np.testing.assert_allclose(result.q.ravel(), q, atol=1e-8, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel(), np.sqrt(np.diag(cov_q)), atol=1e-8)
+    # ... and π is where the literal 1/t schedule goes.
+    _, _, pi = literal.joint_iteration(mdp.p, mdp.r, mdp.var_r, mdp.cov_scale, xi, 0.8, 3000)
+    np.testing.assert_allclose(result.policy, pi, atol=5e-3)
+
+
+def test_residuals_are_the_fixed_point_violation_of_each_iteration() -> None:
+    mdp = _mdp(3)
+    seen: list[tuple[int, float]] = []
+    result = solve(mdp.estimate, xi=2.0, gamma=0.8, callback=lambda i, r: seen.append((i, r)))
+    assert [i for i, _ in seen] == list(range(1, result.nit + 1))
+    np.testing.assert_array_equal(result.residuals, [r for _, r in seen])
+    assert result.residuals[-1] <= 1e-8 < result.residuals[0]
+    qu = result.q_u
+    used = result.policy > 0
+    assert np.max(qu.max(axis=1) - np.where(used, qu, np.inf).min(axis=1)) <= 1e-8
+
+
+def test_a_raising_callback_cancels_the_solve() -> None:
+    class Cancelled(Exception):
+        pass
+
+    def cancel(iteration: int, residual: float) -> None:
+        if iteration == 2:
+            raise Cancelled
+
+    with pytest.raises(Cancelled):
+        solve(_mdp(3).estimate, xi=2.0, gamma=0.8, callback=cancel)
+
+
+def test_the_budget_ends_the_solve_with_the_max_iterations_status() -> None:
+    result = solve(_mdp(3).estimate, xi=2.0, gamma=0.8, max_iter=3)
+    assert not result.converged
+    assert result.status == Status.MAX_ITERATIONS
+    assert result.message == "Maximum number of iterations has been exceeded."
+    assert result.nit == 3
+    np.testing.assert_allclose(result.policy.sum(axis=1), 1.0)
+
+
+def _oscillating_case() -> tuple:
+    for seed in range(40):
+        mdp = _mdp(seed)
+        result = solve(mdp.estimate, xi=2.0, gamma=0.8, policy="deterministic")
+        if result.status == Status.OSCILLATING:
+            return mdp, result
+    pytest.fail("no oscillating case among the seeds")
+
+
+def test_deterministic_policy_iteration_detects_oscillation_and_returns_the_best_policy() -> None:
+    mdp, result = _oscillating_case()
+    assert not result.converged
+    assert result.message.startswith("Oscillating")
+    assert set(np.unique(result.policy)) <= {0.0, 1.0}
+    d0 = np.full(2, 0.5)
+
+    def start_value(policy: np.ndarray) -> float:
+        ev = evaluate(mdp.estimate, policy, gamma=0.8)
+        return float(d0 @ (policy * (ev.q - 2.0 * ev.sigma_q)).sum(axis=1))
+
+    best = start_value(result.policy)
+    for a0 in range(2):
+        for a1 in range(2):
+            other = np.eye(2)[[a0, a1]]
+            assert start_value(other) <= best + 1e-12
+    # The stochastic joint iteration resolves the oscillation by mixing.
+    mixed = solve(mdp.estimate, xi=2.0, gamma=0.8)
+    assert mixed.converged
+    assert np.any((mixed.policy > 0) & (mixed.policy < 1))
