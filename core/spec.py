@@ -266,7 +266,7 @@ class LogSpec(_Spec):
         examples=[DEFAULT_RECORD_SIZE_LIMIT],
     )
 
-    def keys(self) -> list[str]:
+    def source_keys(self) -> list[str]:
         """Every key the log spec refers to, in role order, without repeats."""
         roles: list[str | None] = [
             *self.state,
@@ -323,7 +323,7 @@ class LogSpec(_Spec):
         if self.header and self.columns is not None:
             problems.append("columns is only allowed when header is false")
         if self.columns is not None:
-            missing = [k for k in self.keys() if k not in self.columns]
+            missing = [k for k in self.source_keys() if k not in self.columns]
             if missing:
                 problems.append(f"keys {missing!r} are not in columns {self.columns!r}")
         return problems
@@ -336,10 +336,10 @@ class LogSpec(_Spec):
         ]
         if self.topic is None:
             problems.append("topic is required for mcap logs")
-        qualified = [k for k in self.keys() if split_reference(k)[0] is not None]
+        qualified = [k for k in self.source_keys() if split_reference(k)[0] is not None]
         if qualified and self.align is None:
             problems.append(f"topic-qualified keys {qualified!r} need 'align'")
-        for key in self.keys():
+        for key in self.source_keys():
             topic, path = split_reference(key)
             if topic == "" or path == "":
                 problems.append(f"key {key!r} must be 'path' or 'topic:path'")

@@ -1,0 +1,151 @@
+"""CSV source: pyarrow's streaming CSV reader, batches of raw string columns.
+
+Only the columns the spec names are read, all as strings (empty fields become null), so that
+the conversion step sees exactly what the file says and can report it; the file is read block
+by block and never held whole.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from core.errors import LogReadError
+from core.logs._convert import RawBatch
+from core.logs.stats import LogStats
+from core.spec import LogSpec
+
+__all__ = ["CsvSource"]
+
+# pyarrow parses one block at a time; a block must hold at least one whole line.
+_MIN_BLOCK = 1 << 20
+_MAX_BLOCK = 16 << 20
+
+
+class CsvSource:
+    """Reads a CSV log as :class:`RawBatch` objects of at most ``chunk_rows`` rows.
+
+    Use as a context manager; :meth:`batches` may be called once.
+
+    Args:
+        path: The CSV file.
+        spec: The log specification (``format == "csv"``).
+        chunk_rows: Largest batch, in rows.
+        stats: Receives the columns found and the number of rows read.
+    """
+
+    def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
+        self.path = str(path)
+        self._spec = spec
+        self._chunk_rows = chunk_rows
+        self._stats = stats
+        self._file: IO[bytes] | None = None
+        try:
+            self._file = open(path, "rb")  # noqa: SIM115  (closed by close())
+        except OSError as err:
+            msg = f"Cannot read {self.path}: {err.strerror or err}"
+            raise LogReadError(msg, file=self.path) from None
+
+    def __enter__(self) -> CsvSource:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        """Whether the file has been closed."""
+        return self._file is None
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def where(self, row: int, key: str) -> str:
+        """Position text for error messages."""
+        return f"row {row}, column {key!r}"
+
+    def expected(self, code: int, key: str) -> str | None:
+        """CSV has no source-specific expectations."""
+        return None
+
+    def _check_open(self) -> IO[bytes]:
+        if self._file is None:
+            msg = f"the reader of {self.path} is closed"
+            raise RuntimeError(msg)
+        return self._file
+
+    def batches(self) -> Iterator[RawBatch]:
+        """Yield the raw batches in file order."""
+        file = self._check_open()
+        names = self._column_names(file)
+        self._stats.columns = names
+        keys = self._spec.source_keys()
+        missing = [k for k in keys if k not in names]
+        if missing:
+            msg = f"Cannot read {self.path}: columns {missing!r} not found; the file has {names!r}"
+            raise LogReadError(msg, file=self.path, missing=missing, found=names)
+        file.seek(0)
+        block = min(max(self._chunk_rows * 64, _MIN_BLOCK), _MAX_BLOCK)
+        read_options = pacsv.ReadOptions(
+            block_size=block,
+            column_names=None if self._spec.header else self._spec.columns,
+        )
+        parse_options = pacsv.ParseOptions(delimiter=self._spec.delimiter)
+        convert_options = pacsv.ConvertOptions(
+            include_columns=keys,
+            column_types={k: pa.string() for k in keys},
+            strings_can_be_null=True,
+            quoted_strings_can_be_null=True,
+            null_values=[""],
+        )
+        next_row = 1
+        try:
+            reader = pacsv.open_csv(
+                file,
+                read_options=read_options,
+                parse_options=parse_options,
+                convert_options=convert_options,
+            )
+            for record_batch in reader:
+                for start in range(0, record_batch.num_rows, self._chunk_rows):
+                    part = record_batch.slice(start, self._chunk_rows)
+                    rows = np.arange(next_row, next_row + part.num_rows, dtype=np.int64)
+                    next_row += part.num_rows
+                    self._stats.rows_read += part.num_rows
+                    columns = {k: part.column(k) for k in keys}
+                    yield RawBatch(columns=columns, rows=rows)
+        except pa.ArrowInvalid as err:
+            msg = f"Cannot read {self.path}: malformed CSV after data row {next_row - 1}: {err}"
+            raise LogReadError(msg, file=self.path, row=next_row) from None
+
+    def _column_names(self, file: IO[bytes]) -> list[str]:
+        if not self._spec.header:
+            return list(self._spec.columns or [])
+        text = io.TextIOWrapper(file, encoding="utf-8-sig", newline="")
+        try:
+            line = next(csv.reader(text, delimiter=self._spec.delimiter), None)
+        except (UnicodeDecodeError, csv.Error) as err:
+            msg = f"Cannot read {self.path}: the header line is not valid CSV text ({err})"
+            raise LogReadError(msg, file=self.path) from None
+        finally:
+            text.detach()
+        if not line:
+            msg = f"Cannot read {self.path}: the file is empty (expected a header line)"
+            raise LogReadError(msg, file=self.path)
+        return line
