@@ -1,0 +1,220 @@
+"""The ``sigmaq`` command line: ``solve`` a log, ``serve`` the HTTP API, write the ``openapi``.
+
+Exit codes: 0 success; 2 bad input (any :class:`~core.errors.CoreError`, an invalid
+configuration, bad arguments) with a one-line message on stderr and no traceback; 1 an
+internal failure (a bug: the one-line message says so; ``sigmaq --traceback ...`` shows the
+traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import pydantic
+
+from core.errors import CoreError
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_BAD_INPUT = 2
+
+_PROGRESS_AFTER = 2.0
+"""Seconds before progress lines start (short runs stay quiet) and between two lines."""
+
+
+class _Progress:
+    """Throttled progress lines on stderr for long runs."""
+
+    def __init__(self, stream: TextIO, quiet: bool) -> None:
+        self._stream = stream
+        self._quiet = quiet
+        self._start = time.monotonic()
+        self._last = self._start
+
+    def _due(self) -> bool:
+        now = time.monotonic()
+        if self._quiet or now - self._start < _PROGRESS_AFTER or now - self._last < _PROGRESS_AFTER:
+            return False
+        self._last = now
+        return True
+
+    def fit(self, stage: str, rows: int) -> None:
+        if self._due():
+            what = "fitting the grid" if stage == "grid" else "counting transitions"
+            print(f"sigmaq: {what}: {rows} rows read", file=self._stream, flush=True)
+
+    def solve(self, fraction: float, iteration: int, residual: float) -> None:
+        if self._due():
+            print(
+                f"sigmaq: solving: {100 * fraction:.0f} % (iteration {iteration}, "
+                f"residual {residual:.3g})",
+                file=self._stream,
+                flush=True,
+            )
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sigmaq",
+        description="Certain-optimal policies with guaranteed performance from plant logs.",
+    )
+    parser.add_argument(
+        "--traceback", action="store_true", help="show the traceback of an internal failure"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    solve = sub.add_parser("solve", help="fit a log and solve it; write the report")
+    solve.add_argument("log", type=Path, metavar="LOG", help="the log file (CSV or MCAP)")
+    solve.add_argument(
+        "--spec", type=Path, required=True, help="pipeline spec (JSON, or YAML for other names)"
+    )
+    solve.add_argument(
+        "--xi", type=float, nargs="+", help="ξ value(s) overriding solve.xi (several: a sweep)"
+    )
+    solve.add_argument("--out", type=Path, help="write the report JSON here (default stdout)")
+    solve.add_argument("--table", type=Path, help="also write the policy table as CSV here")
+    solve.add_argument(
+        "--holdout",
+        type=float,
+        default=0.0,
+        help="fraction of episodes left out of the fit for the model check (default 0)",
+    )
+    solve.add_argument("--seed", type=int, default=0, help="seed of the hold-out (default 0)")
+    solve.add_argument("--max-cells", type=int, help="cap on the number of grid cells")
+    solve.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+
+    serve = sub.add_parser("serve", help="run the HTTP API")
+    serve.add_argument("--host", help="address to bind (default from SIGMAQ_HOST, 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port (default from SIGMAQ_PORT, 8000)")
+    serve.add_argument("--data-dir", type=Path, help="data directory (default ./data)")
+
+    openapi = sub.add_parser("openapi", help="print or write the OpenAPI document")
+    openapi.add_argument("--out", type=Path, help="write it here (default stdout)")
+    return parser
+
+
+def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    from core.pipeline import run
+    from core.report import policy_table
+    from core.spec import load_spec, parse_spec
+
+    spec = load_spec(args.spec)
+    if args.xi is not None:
+        # Re-validate the whole spec so an override is checked exactly like the file (the keys
+        # that were set only: the log spec rejects the other format's options, even defaults).
+        data = spec.model_dump(mode="json", exclude_unset=True)
+        data["solve"]["xi"] = args.xi[0] if len(args.xi) == 1 else list(args.xi)
+        spec = parse_spec(data, source=f"{args.spec} with --xi {args.xi!r}")
+    progress = _Progress(err, args.quiet)
+    kwargs: dict[str, Any] = {"holdout": args.holdout, "seed": args.seed}
+    if args.max_cells is not None:
+        kwargs["max_cells"] = args.max_cells
+    report = run(args.log, spec, fit_progress=progress.fit, solve_progress=progress.solve, **kwargs)
+    text = report.model_dump_json(indent=2) + "\n"
+    if args.out is None:
+        out.write(text)
+    else:
+        _write(args.out, text)
+    if args.table is not None:
+        _write(args.table, policy_table(report))
+    if not args.quiet:
+        for sol in report.solutions:
+            s = sol.summary
+            print(
+                f"sigmaq: ξ = {s.xi:g} (Φ = {s.confidence:.3f}): guaranteed start value "
+                f"{s.solved.guaranteed:.6g}, expected {s.solved.expected:.6g}; behaviour policy "
+                f"expected {s.behaviour.expected:.6g} ({s.evaluation} evaluation)",
+                file=err,
+            )
+        check = report.model_check
+        verdict = "n/a" if check.passed is None else ("passed" if check.passed else "FAILED")
+        n_warn = len(report.warnings) + sum(len(s.warnings) for s in report.solutions)
+        print(f"sigmaq: model check {verdict}; {n_warn} warning(s) in the report", file=err)
+    return EXIT_OK
+
+
+def _write(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as error:
+        msg = f"cannot write {str(path)!r}: {error.strerror or error}"
+        raise CoreError(msg, file=str(path)) from None
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from service.server import serve
+
+    serve(host=args.host, port=args.port, data_dir=args.data_dir)
+    return EXIT_OK
+
+
+def _openapi(args: argparse.Namespace, out: TextIO) -> int:
+    from service.openapi import generate
+
+    text = generate()
+    if args.out is None:
+        out.write(text)
+    else:
+        _write(args.out, text)
+    return EXIT_OK
+
+
+def _one_line(text: str) -> str:
+    """A multi-line message (a heading, then one problem per line) as one line."""
+    parts = [part.strip() for part in text.splitlines() if part.strip()]
+    if len(parts) < 2:
+        return "".join(parts)
+    return f"{parts[0]} {'; '.join(parts[1:])}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``sigmaq`` command line.
+
+    Args:
+        argv: Arguments without the program name (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit code (0 ok, 1 internal failure, 2 bad input).
+    """
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # argparse reports bad arguments itself, with exit code 2
+        return int(stop.code or 0)
+    out, err = sys.stdout, sys.stderr
+    try:
+        if args.command == "solve":
+            return _solve(args, out, err)
+        if args.command == "serve":
+            return _serve(args)
+        return _openapi(args, out)
+    except CoreError as error:
+        print(f"sigmaq: error: {_one_line(error.message)}", file=err)
+        return EXIT_BAD_INPUT
+    except pydantic.ValidationError as error:
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
+        print(f"sigmaq: error: invalid configuration: {problems}", file=err)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("sigmaq: interrupted", file=err)
+        return 130
+    except Exception as error:
+        if args.traceback:
+            raise
+        print(
+            f"sigmaq: internal error ({type(error).__name__}: {_one_line(str(error))}); "
+            "this is a bug, rerun with --traceback and report it",
+            file=err,
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())
