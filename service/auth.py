@@ -1,0 +1,48 @@
+"""API-key authentication: ``Authorization: Bearer <key>`` or ``X-API-Key: <key>``.
+
+With no keys configured every request passes (the settings then allow loopback binds only).
+Keys are compared in constant time.
+"""
+
+from __future__ import annotations
+
+import secrets
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+
+from service.errors import Unauthorized
+from service.settings import Settings
+
+__all__ = ["require_api_key"]
+
+# auto_error=False: a missing key is reported by require_api_key as problem+json, and only
+# when keys are configured; the schemes are declared so that OpenAPI documents both headers.
+_bearer = HTTPBearer(auto_error=False, description="An API key as a bearer token.")
+_header = APIKeyHeader(name="X-API-Key", auto_error=False, description="An API key.")
+
+
+def require_api_key(
+    request: Request,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    header: Annotated[str | None, Depends(_header)],
+) -> None:
+    """Reject the request unless it carries one of the configured API keys.
+
+    Raises:
+        Unauthorized: Keys are configured and none of the given ones matches.
+    """
+    settings: Settings = request.app.state.settings
+    if not settings.api_keys:
+        return
+    given = [key for key in (bearer.credentials if bearer else None, header) if key]
+    if not given:
+        msg = "this endpoint needs an API key: send 'Authorization: Bearer <key>' or 'X-API-Key'"
+        raise Unauthorized(msg, headers={"WWW-Authenticate": "Bearer"})
+    for key in given:
+        for accepted in settings.api_keys:
+            if secrets.compare_digest(key.encode(), accepted.get_secret_value().encode()):
+                return
+    msg = "the API key is not valid; check SIGMAQ_API_KEYS on the server"
+    raise Unauthorized(msg, headers={"WWW-Authenticate": "Bearer"})

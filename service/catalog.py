@@ -1,0 +1,87 @@
+"""Look-ups and deletes shared by the resource routers (404/409 decisions live here)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from service.artifacts import resource_dir
+from service.errors import Conflict, NotFound
+from service.executor import JobExecutor
+from service.store import TERMINAL, Kind, ResourceRow, Store
+
+__all__ = ["delete_resource", "require", "require_ready"]
+
+_PLURAL = {"dataset": "datasets", "model": "models", "policy": "policies"}
+
+
+def require(store: Store, kind: Kind, resource_id: str) -> ResourceRow:
+    """The resource, or :class:`NotFound` naming the list endpoint to find valid ids."""
+    row = store.get(kind, resource_id)
+    if row is None:
+        msg = f"no {kind} with id {resource_id!r}; GET /v1/{_PLURAL[kind]} lists them"
+        raise NotFound(msg, resource_id=resource_id)
+    return row
+
+
+def require_ready(store: Store, kind: Kind, resource_id: str, *, purpose: str) -> ResourceRow:
+    """The resource if its artifacts are ready, else :class:`NotFound` or :class:`Conflict`.
+
+    Args:
+        store: The metadata store.
+        kind: What the id names.
+        resource_id: The id.
+        purpose: What the caller wants to do, for the message ("to fit a model on it").
+    """
+    row = require(store, kind, resource_id)
+    if row.status == "processing":
+        msg = (
+            f"{kind} {resource_id!r} is still being processed (job {row.job_id!r}); poll "
+            f"GET /v1/jobs/{row.job_id} and retry {purpose} when it has succeeded"
+        )
+        raise Conflict(msg, resource_id=resource_id, job_id=row.job_id, headers=_RETRY)
+    if row.status == "failed":
+        reason = (row.error or {}).get("detail", "unknown reason")
+        msg = f"{kind} {resource_id!r} failed ({reason}); create a new one {purpose}"
+        raise Conflict(msg, resource_id=resource_id, job_id=row.job_id)
+    return row
+
+
+_RETRY = {"Retry-After": "1"}
+
+
+def delete_resource(
+    store: Store,
+    executor: JobExecutor,
+    data_dir: Path,
+    kind: Kind,
+    resource_id: str,
+    *,
+    cascade: bool,
+) -> list[str]:
+    """Delete a resource (and, with ``cascade``, everything made from it); return the ids.
+
+    Without ``cascade`` a resource that others were made from is not deleted: the
+    :class:`Conflict` lists the dependents. Jobs still producing a deleted resource are
+    cancelled. The rows go first (one transaction), then the artifact directories; a crash in
+    between leaves directories without rows, which start-up removes.
+    """
+    row = require(store, kind, resource_id)
+    dependents = store.dependents(resource_id)
+    if dependents and not cascade:
+        names = ", ".join(f"{d.kind} {d.id}" for d in dependents)
+        msg = (
+            f"{kind} {resource_id!r} is used by {names}; delete those first or repeat with "
+            "?cascade=true to delete them too"
+        )
+        raise Conflict(msg, dependents=[d.id for d in dependents])
+    doomed = [*reversed(dependents), row]
+    for item in doomed:
+        if item.job_id is not None:
+            job = store.get_job(item.job_id)
+            if job is not None and job.status not in TERMINAL:
+                executor.cancel(item.job_id)
+    store.delete([item.id for item in doomed])
+    for item in doomed:
+        shutil.rmtree(resource_dir(data_dir, item.kind, item.id), ignore_errors=True)
+    return [item.id for item in doomed]

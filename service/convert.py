@@ -1,0 +1,80 @@
+"""Store rows to ``…Public`` schemas (the only place that knows both shapes)."""
+
+from __future__ import annotations
+
+from service.schemas import (
+    DatasetPublic,
+    DatasetSummary,
+    JobPublic,
+    ModelPublic,
+    ModelSummary,
+    PolicyPublic,
+    Problem,
+)
+from service.store import JobRow, ResourceRow
+
+__all__ = ["dataset_public", "job_public", "model_public", "policy_public"]
+
+
+def _problem(error: dict[str, object] | None) -> Problem | None:
+    return None if error is None else Problem.model_validate(error)
+
+
+def job_public(row: JobRow) -> JobPublic:
+    """The API view of a job row."""
+    return JobPublic(
+        id=row.id,
+        kind=row.kind,  # type: ignore[arg-type]
+        target_id=row.target_id,
+        status=row.status,
+        progress=row.progress,
+        iteration=row.iteration,
+        residual=row.residual,
+        error=_problem(row.error),
+        cancel_requested=row.cancel_requested,
+        created_at=row.created_at,
+        started_at=row.started_at,
+        finished_at=row.finished_at,
+    )
+
+
+def dataset_public(row: ResourceRow) -> DatasetPublic:
+    """The API view of a dataset row."""
+    return DatasetPublic(
+        id=row.id,
+        created_at=row.created_at,
+        status=row.status,
+        job_id=row.job_id,
+        size_bytes=row.request["size_bytes"],
+        spec=row.request["spec"],
+        summary=None if row.summary is None else DatasetSummary.model_validate(row.summary),
+        error=_problem(row.error),
+    )
+
+
+def model_public(row: ResourceRow) -> ModelPublic:
+    """The API view of a model row."""
+    return ModelPublic(
+        id=row.id,
+        created_at=row.created_at,
+        status=row.status,
+        job_id=row.job_id,
+        dataset_id=row.request["dataset_id"],
+        grid=row.request["grid"],
+        estimator=row.request["estimator"],
+        summary=None if row.summary is None else ModelSummary.model_validate(row.summary),
+        error=_problem(row.error),
+    )
+
+
+def policy_public(row: ResourceRow) -> PolicyPublic:
+    """The API view of a policy row."""
+    return PolicyPublic(
+        id=row.id,
+        created_at=row.created_at,
+        status=row.status,
+        job_id=row.job_id,
+        model_id=row.request["model_id"],
+        solve=row.request["solve"],
+        error=_problem(row.error),
+    )

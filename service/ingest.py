@@ -1,0 +1,112 @@
+"""Accepting an upload: stream it to disk, validate the spec, parse now or as a job."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+
+from core.errors import SpecError
+from core.spec import LogSpec, format_validation_error
+from service.artifacts import SOURCE, resource_dir
+from service.atomic import atomic_path
+from service.errors import UnprocessableRequest
+from service.executor import JobExecutor
+from service.settings import Settings
+from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.tasks import ingest_dataset
+from service.upload import Upload, receive_upload
+from service.worker import WorkerContext
+
+__all__ = ["accept_dataset"]
+
+
+def _log_spec(upload: Upload) -> LogSpec:
+    if not upload.has_file:
+        msg = "the form has no 'file' part; send the log as a file part named 'file'"
+        raise UnprocessableRequest(msg)
+    text = upload.fields.get("spec")
+    if text is None:
+        msg = "the form has no 'spec' part; send the log spec (JSON) as a part named 'spec'"
+        raise UnprocessableRequest(msg)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        msg = f"spec is not valid JSON: {err.msg} at line {err.lineno}, column {err.colno}"
+        raise SpecError(msg) from None
+    try:
+        return LogSpec.model_validate(data)
+    except ValidationError as err:
+        problems = format_validation_error(err, LogSpec)
+        msg = "invalid log spec: " + "; ".join(problems)
+        raise SpecError(msg, problems=problems) from None
+
+
+async def accept_dataset(
+    request: Request,
+    *,
+    store: Store,
+    settings: Settings,
+    executor: JobExecutor,
+    context: WorkerContext,
+) -> ResourceRow:
+    """Store an uploaded log as a new dataset and parse it (inline when small, else a job).
+
+    The upload streams into a temp file in the dataset's directory and is published as
+    ``source`` once complete; the row is inserted only after that (and, when parsed inline,
+    after the canonical table is in place). Any failure removes the directory.
+
+    Returns:
+        The new row: ``ready`` with its summary, or ``processing`` with a queued job.
+    """
+    dataset_id = new_id("dataset")
+    directory = resource_dir(settings.data_dir, "dataset", dataset_id)
+    directory.mkdir(parents=True)
+    try:
+        with atomic_path(directory / SOURCE) as tmp:
+            upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
+            spec = _log_spec(upload)
+        # Only the set fields: a full LogSpec dump does not validate again (see tasks._log_dump).
+        document = {
+            "spec": spec.model_dump(mode="json", exclude_unset=True),
+            "size_bytes": upload.size,
+        }
+        if upload.size > settings.inline_bytes:
+            job = JobRow(
+                id=new_id("job"),
+                kind="ingest",
+                target_id=dataset_id,
+                created_at=utc_now(),
+                status="queued",
+            )
+            row = ResourceRow(
+                id=dataset_id,
+                kind="dataset",
+                created_at=utc_now(),
+                status="processing",
+                parent_id=None,
+                job_id=job.id,
+                request=document,
+            )
+            store.insert(row, job)
+            executor.submit(job.id)
+            return row
+        summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
+        row = ResourceRow(
+            id=dataset_id,
+            kind="dataset",
+            created_at=utc_now(),
+            status="ready",
+            parent_id=None,
+            job_id=None,
+            request=document,
+            summary=summary,
+        )
+        store.insert(row)
+        return row
+    except BaseException:
+        shutil.rmtree(directory, ignore_errors=True)
+        raise

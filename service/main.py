@@ -1,0 +1,90 @@
+"""Build the FastAPI app: ``create_app(settings)``.
+
+Start-up (in :func:`create_app`, so that the app is consistent before it serves anything):
+create the schema, fail every job a previous process left ``queued`` or ``running`` (reason
+"interrupted by a restart"; see :meth:`service.store.Store.recover`), and delete temp files and
+artifact directories without a row. The executor is shut down with the app's lifespan.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import Depends, FastAPI
+
+from service.artifacts import remove_orphans
+from service.auth import require_api_key
+from service.errors import install_handlers, problem
+from service.executor import make_executor
+from service.metrics import Metrics, MetricsMiddleware
+from service.routes import datasets, health, jobs, models, policies
+from service.schemas import problem_response
+from service.settings import Settings
+from service.store import Store
+from service.worker import WorkerContext
+
+__all__ = ["INTERRUPTED", "create_app"]
+
+logger = logging.getLogger("sigmaq.service")
+
+INTERRUPTED = problem(
+    500,
+    "job-interrupted",
+    "Job interrupted",
+    "interrupted by a restart; resubmit the request to run it again",
+)
+
+_DESCRIPTION = (
+    "Certain-optimal policies from recorded plant logs: upload a log (CSV or MCAP), fit a "
+    "gridded model with its uncertainty, and solve for the policy that maximises Q − ξσQ. "
+    "Errors are application/problem+json (RFC 9457). With API keys configured, every "
+    "endpoint but /healthz needs 'Authorization: Bearer <key>' or 'X-API-Key: <key>'."
+)
+
+_SECURED_RESPONSES: dict[int | str, dict[str, object]] = {
+    401: problem_response("Missing or invalid API key."),
+    422: problem_response("Invalid request or specification."),
+}
+
+
+def create_app(settings: Settings) -> FastAPI:
+    """The SigmaQ app for ``settings``, with its store recovered and its executor ready."""
+    store = Store(settings.db_path)
+    store.initialize()
+    failed = store.recover(INTERRUPTED)
+    if failed:
+        logger.warning("marked %d interrupted job(s) as failed: %s", len(failed), failed)
+    remove_orphans(settings.data_dir, store.all_ids())
+    context = WorkerContext(
+        db_path=settings.db_path,
+        data_dir=settings.data_dir,
+        chunk_rows=settings.chunk_rows,
+        max_cells=settings.max_cells,
+    )
+    executor = make_executor(context, settings.executor, settings.workers)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        yield
+        executor.shutdown()
+
+    app = FastAPI(
+        title="SigmaQ",
+        version="0.1.0",
+        description=_DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.store = store
+    app.state.executor = executor
+    app.state.metrics = Metrics(store)
+    app.state.context = context
+    install_handlers(app)
+    app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
+    app.include_router(health.router)
+    secured = [Depends(require_api_key)]
+    for router in (datasets.router, models.router, policies.router, jobs.router):
+        app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)
+    return app

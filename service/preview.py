@@ -1,0 +1,35 @@
+"""The first rows of a dataset's canonical table, read from its Parquet artifact."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from service.artifacts import TABLE, resource_dir
+from service.schemas import Preview
+
+__all__ = ["preview_table"]
+
+
+def _cell(value: object) -> float | int | bool | None:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is None or isinstance(value, bool | int | float):
+        return value
+    return float(value)  # type: ignore[arg-type]
+
+
+def preview_table(data_dir: Path, dataset_id: str, rows: int) -> Preview:
+    """The first ``rows`` rows (NaN shown as null) and the table's total row count.
+
+    Reads only as many row groups as needed, never the whole table.
+    """
+    parquet = pq.ParquetFile(resource_dir(data_dir, "dataset", dataset_id) / TABLE)
+    total = parquet.metadata.num_rows
+    columns = parquet.schema_arrow.names
+    batch = next(parquet.iter_batches(batch_size=rows), None)
+    records = [] if batch is None else batch.to_pylist()
+    shown = [[_cell(record[c]) for c in columns] for record in records]
+    return Preview(columns=columns, rows=shown, count=len(shown), total_rows=total)

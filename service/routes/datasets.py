@@ -1,0 +1,133 @@
+"""``/v1/datasets``: upload, list, get, preview and delete logs."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request, Response, status
+
+from service import catalog
+from service.convert import dataset_public
+from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.ingest import accept_dataset
+from service.preview import preview_table
+from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
+
+router = APIRouter(prefix="/v1/datasets", tags=["datasets"])
+
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: problem_response("No dataset with this id.")}
+
+_UPLOAD_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file", "spec"],
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "The log, CSV or MCAP (as spec.format says).",
+                        },
+                        "spec": {
+                            "type": "string",
+                            "description": "The LogSpec as JSON text (schema LogSpec).",
+                            "example": '{"format": "csv", "state": ["level"], '
+                            '"action": "valve", "reward": "reward"}',
+                        },
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+@router.post(
+    "",
+    response_model=DatasetPublic,
+    status_code=status.HTTP_201_CREATED,
+    openapi_extra=_UPLOAD_BODY,
+    responses={
+        202: {"model": DatasetPublic, "description": "Large upload stored; parsing as a job."},
+        400: problem_response("Malformed multipart body."),
+        413: problem_response("The file exceeds the upload limit."),
+        415: problem_response("The body is not multipart/form-data."),
+    },
+)
+async def create_dataset(
+    request: Request,
+    response: Response,
+    store: StoreDep,
+    settings: SettingsDep,
+    executor: ExecutorDep,
+) -> DatasetPublic:
+    """Upload a log (multipart parts 'file' and 'spec') and parse it into a dataset."""
+    row = await accept_dataset(
+        request,
+        store=store,
+        settings=settings,
+        executor=executor,
+        context=request.app.state.context,
+    )
+    if row.status == "processing":
+        response.status_code = status.HTTP_202_ACCEPTED
+    return dataset_public(row)
+
+
+@router.get("", response_model=DatasetsPublic)
+def list_datasets(store: StoreDep, page: PageDep) -> DatasetsPublic:
+    """List datasets, oldest first."""
+    rows, count = store.list_resources("dataset", offset=page.offset, limit=page.limit)
+    return DatasetsPublic(data=[dataset_public(r) for r in rows], count=count)
+
+
+@router.get("/{dataset_id}", response_model=DatasetPublic, responses=_NOT_FOUND)
+def get_dataset(dataset_id: str, store: StoreDep) -> DatasetPublic:
+    """Get a dataset with its summary (rows, episodes, columns, time range, warnings)."""
+    return dataset_public(catalog.require(store, "dataset", dataset_id))
+
+
+@router.get(
+    "/{dataset_id}/preview",
+    response_model=Preview,
+    responses={
+        **_NOT_FOUND,
+        409: problem_response("The dataset is not parsed (yet)."),
+    },
+)
+def preview_dataset(
+    dataset_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    rows: Annotated[int, Query(ge=1, le=1000, description="Rows to show.", examples=[20])] = 20,
+) -> Preview:
+    """Show the first rows of the dataset's canonical table."""
+    catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
+    return preview_table(settings.data_dir, dataset_id, rows)
+
+
+@router.delete(
+    "/{dataset_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses={
+        **_NOT_FOUND,
+        409: problem_response("Models use it (repeat with ?cascade=true)."),
+    },
+)
+def delete_dataset(
+    dataset_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    executor: ExecutorDep,
+    cascade: Annotated[
+        bool, Query(description="Also delete the models and policies made from it.")
+    ] = False,
+) -> Response:
+    """Delete a dataset (with ?cascade=true also its models and their policies)."""
+    catalog.delete_resource(
+        store, executor, settings.data_dir, "dataset", dataset_id, cascade=cascade
+    )
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,105 @@
+"""``/v1/policies``: solve a model, then read the report, the policy table and actions."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Query, Response, status
+
+from core.report import Report
+from service import catalog, solving
+from service.convert import policy_public
+from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.schemas import (
+    ActionsPublic,
+    ActRequest,
+    PoliciesPublic,
+    PolicyAccepted,
+    PolicyCreate,
+    PolicyPublic,
+    PolicyTable,
+    problem_response,
+)
+
+router = APIRouter(prefix="/v1/policies", tags=["policies"])
+
+_NOT_FOUND: dict[int | str, dict[str, Any]] = {404: problem_response("No policy with this id.")}
+_NOT_READY: dict[int | str, dict[str, Any]] = {
+    **_NOT_FOUND,
+    409: problem_response(
+        "Not solved yet (the answer has Retry-After and the job id; poll GET /v1/jobs/{id}),"
+        " or the solve failed (the problem holds the job's error)."
+    ),
+}
+
+
+@router.post(
+    "",
+    response_model=PolicyAccepted,
+    status_code=status.HTTP_202_ACCEPTED,
+    responses={
+        404: problem_response("No model with this id."),
+        409: problem_response("The model is not fitted (yet)."),
+    },
+)
+def create_policy(body: PolicyCreate, store: StoreDep, executor: ExecutorDep) -> PolicyAccepted:
+    """Queue a solve for a certain-optimal policy (a list of ξ gives the Fig. 2 curve)."""
+    row = solving.accept_policy(body, store=store, executor=executor)
+    return PolicyAccepted(id=row.id, job_id=row.job_id or "", status=row.status)
+
+
+@router.get("", response_model=PoliciesPublic)
+def list_policies(store: StoreDep, page: PageDep) -> PoliciesPublic:
+    """List policies (their requests and states), oldest first."""
+    rows, count = store.list_resources("policy", offset=page.offset, limit=page.limit)
+    return PoliciesPublic(data=[policy_public(r) for r in rows], count=count)
+
+
+@router.get("/{policy_id}", response_model=Report, responses=_NOT_READY)
+def get_policy(policy_id: str, store: StoreDep, settings: SettingsDep) -> Response:
+    """Get the policy's report (the same Report that 'sigmaq solve' writes)."""
+    body = solving.report_bytes(store, settings.data_dir, policy_id)
+    return Response(body, media_type="application/json")
+
+
+@router.get("/{policy_id}/status", response_model=PolicyPublic, responses=_NOT_FOUND)
+def get_policy_status(policy_id: str, store: StoreDep) -> PolicyPublic:
+    """Get the policy's request, state and job, ready or not."""
+    return policy_public(catalog.require(store, "policy", policy_id))
+
+
+@router.get(
+    "/{policy_id}/table",
+    response_model=PolicyTable,
+    responses={**_NOT_READY, 200: {"content": {"text/csv": {}}}},
+)
+def get_policy_table(
+    policy_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    format: Annotated[
+        Literal["json", "csv"], Query(description="'json' (default) or 'csv'.")
+    ] = "json",
+) -> Response | PolicyTable:
+    """Get the policy table, one row per (ξ, cell), as JSON or CSV."""
+    if format == "csv":
+        text = solving.policy_csv(store, settings.data_dir, policy_id)
+        return Response(text, media_type="text/csv; charset=utf-8")
+    return solving.policy_json(store, settings.data_dir, policy_id)
+
+
+@router.post("/{policy_id}/act", response_model=ActionsPublic, responses=_NOT_READY)
+def act_on_states(
+    policy_id: str, body: ActRequest, store: StoreDep, settings: SettingsDep
+) -> ActionsPublic:
+    """Look states up in the policy: cell, π, suggested action, Q, σQ and Q − ξσQ."""
+    return solving.policy_actions(store, settings.data_dir, policy_id, body)
+
+
+@router.delete("/{policy_id}", status_code=status.HTTP_204_NO_CONTENT, responses=_NOT_FOUND)
+def delete_policy(
+    policy_id: str, store: StoreDep, settings: SettingsDep, executor: ExecutorDep
+) -> Response:
+    """Delete a policy (its solve is cancelled if still running)."""
+    catalog.delete_resource(store, executor, settings.data_dir, "policy", policy_id, cascade=False)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,432 @@
+"""Request and response schemas of the HTTP API: a ``…Create``/``…Public`` family per resource.
+
+The specifications themselves (log, grid, estimator, solve) are the models of
+:mod:`core.spec`, reused here, never redefined. List endpoints answer ``{data, count}``, where
+``count`` is the total number of items (not the page's). Numpy values never leave this module
+unconverted: the summaries below hold plain floats and lists only.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from core.report import CellPolicy
+from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
+
+__all__ = [
+    "ActRequest",
+    "ActResult",
+    "ActionsPublic",
+    "Coverage",
+    "DatasetPublic",
+    "DatasetSummary",
+    "DatasetsPublic",
+    "Health",
+    "JobPublic",
+    "JobsPublic",
+    "ModelCreate",
+    "ModelPublic",
+    "ModelSummary",
+    "ModelsPublic",
+    "PoliciesPublic",
+    "PolicyAccepted",
+    "PolicyCreate",
+    "PolicyPublic",
+    "PolicyTable",
+    "PolicyTableRow",
+    "Preview",
+    "Problem",
+    "TimeRange",
+    "problem_response",
+]
+
+ResourceStatus = Literal["processing", "ready", "failed"]
+
+_STATUS = Field(
+    description=(
+        "'processing' while its job runs, then 'ready' (artifacts available) or 'failed' "
+        "(see 'error')."
+    ),
+    examples=["ready"],
+)
+_JOB_ID = Field(
+    default=None,
+    description="The job that produces this resource (poll GET /v1/jobs/{id}); null if none.",
+    examples=["jb_5e0c1d2f3a4b5c6d"],
+)
+_CREATED = Field(
+    description="Creation time, ISO 8601 UTC.", examples=["2026-12-13T05:00:00.000000+00:00"]
+)
+
+
+class _Schema(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Problem(_Schema):
+    """An error, as ``application/problem+json`` (RFC 9457), with extension members."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(
+        description="URI of the problem type.", examples=["urn:sigmaq:problem:not-found"]
+    )
+    title: str = Field(description="Short summary of the problem type.", examples=["Not found"])
+    status: int = Field(description="HTTP status code.", examples=[404])
+    detail: str = Field(
+        description="What went wrong and what to do about it.",
+        examples=["no dataset with id 'ds_0123456789abcdef'"],
+    )
+    instance: str | None = Field(
+        default=None,
+        description="The request path (or job) the problem occurred in.",
+        examples=["/v1/datasets/ds_0123456789abcdef"],
+    )
+
+
+def problem_response(description: str) -> dict[str, Any]:
+    """An OpenAPI response entry: ``description``, body ``application/problem+json``."""
+    schema = {"$ref": "#/components/schemas/Problem"}
+    return {"description": description, "content": {"application/problem+json": {"schema": schema}}}
+
+
+class Health(_Schema):
+    """Liveness of the service."""
+
+    status: Literal["ok"] = Field(description="Always 'ok' when the service answers.")
+    schema_version: int = Field(description="Version of the metadata schema.", examples=[1])
+
+
+# --- jobs -----------------------------------------------------------------------------------
+
+
+class JobPublic(_Schema):
+    """A job: ingest of a large upload, a model fit, or a solve."""
+
+    id: str = Field(description="Job id.", examples=["jb_5e0c1d2f3a4b5c6d"])
+    kind: Literal["ingest", "fit", "solve"] = Field(
+        description="What the job does.", examples=["solve"]
+    )
+    target_id: str = Field(
+        description="The dataset, model or policy the job produces.",
+        examples=["po_9a8b7c6d5e4f3a2b"],
+    )
+    status: Literal["queued", "running", "succeeded", "failed", "cancelled"] = Field(
+        description="Where the job is.", examples=["running"]
+    )
+    progress: float = Field(ge=0.0, le=1.0, description="Fraction done.", examples=[0.4])
+    iteration: int | None = Field(
+        default=None, description="Solver iteration (solves only).", examples=[120]
+    )
+    residual: float | None = Field(
+        default=None,
+        description="Residual of the last solver iteration (solves only).",
+        examples=[3.2e-6],
+    )
+    error: Problem | None = Field(
+        default=None, description="Why the job failed or was cancelled.", examples=[None]
+    )
+    cancel_requested: bool = Field(
+        description="Whether cancellation was requested.", examples=[False]
+    )
+    created_at: str = _CREATED
+    started_at: str | None = Field(
+        default=None,
+        description="When a worker picked it up.",
+        examples=["2026-12-13T05:00:01.000000+00:00"],
+    )
+    finished_at: str | None = Field(default=None, description="When it ended.", examples=[None])
+
+
+class JobsPublic(_Schema):
+    """A page of jobs."""
+
+    data: list[JobPublic] = Field(description="The jobs on this page, oldest first.")
+    count: int = Field(description="Total number of jobs.", examples=[1])
+
+
+# --- datasets -------------------------------------------------------------------------------
+
+
+class TimeRange(_Schema):
+    """First and last log time, in seconds."""
+
+    start: float = Field(description="Earliest time in the log, seconds.", examples=[0.0])
+    end: float = Field(description="Latest time in the log, seconds.", examples=[3600.0])
+
+
+class DatasetSummary(_Schema):
+    """What the parsed log holds."""
+
+    rows: int = Field(description="Rows of the canonical table.", examples=[10000])
+    transitions: int = Field(
+        description="Rows that carry a transition (state, action, reward, successor).",
+        examples=[9990],
+    )
+    episodes: int = Field(description="Number of episodes.", examples=[10])
+    columns: list[str] = Field(
+        description="Columns of the canonical table.",
+        examples=[["episode", "step", "time", "s.level", "action", "reward", "ns.level"]],
+    )
+    fields: list[str] = Field(
+        description="Keys read from the log (CSV columns or MCAP field paths), in spec order.",
+        examples=[["level", "valve", "reward"]],
+    )
+    time_range: TimeRange | None = Field(
+        default=None, description="Span of the log's time key; null without one."
+    )
+    dropped_rows: int = Field(
+        description="Rows dropped as invalid (with invalid: drop).", examples=[0]
+    )
+    warnings: list[str] = Field(description="Things worth knowing about the data.", examples=[[]])
+    stats: dict[str, Any] = Field(
+        description="Every statistic the reader collected (core.logs.LogStats).",
+        examples=[{"rows": 10000}],
+    )
+
+
+class DatasetPublic(_Schema):
+    """An uploaded log and, once parsed, its summary."""
+
+    id: str = Field(description="Dataset id.", examples=["ds_3f9a0c2e1b7d4a65"])
+    created_at: str = _CREATED
+    status: ResourceStatus = _STATUS
+    job_id: str | None = _JOB_ID
+    size_bytes: int = Field(description="Size of the uploaded file.", examples=[1048576])
+    spec: LogSpec = Field(description="How the log is read.")
+    summary: DatasetSummary | None = Field(
+        default=None, description="What the log holds (once ready)."
+    )
+    error: Problem | None = Field(default=None, description="Why parsing failed.", examples=[None])
+
+
+class DatasetsPublic(_Schema):
+    """A page of datasets."""
+
+    data: list[DatasetPublic] = Field(description="The datasets on this page, oldest first.")
+    count: int = Field(description="Total number of datasets.", examples=[1])
+
+
+class Preview(_Schema):
+    """The first rows of a dataset's canonical table."""
+
+    columns: list[str] = Field(
+        description="Column names.", examples=[["episode", "step", "s.level"]]
+    )
+    rows: list[list[float | int | bool | None]] = Field(
+        description="Rows, in table order; NaN is null.", examples=[[[0, 0, 1.5]]]
+    )
+    count: int = Field(description="Number of rows shown.", examples=[1])
+    total_rows: int = Field(description="Rows in the whole table.", examples=[10000])
+
+
+# --- models ---------------------------------------------------------------------------------
+
+
+class ModelCreate(_Schema):
+    """Discretise a dataset with a grid and fit an estimator on it."""
+
+    dataset_id: str = Field(description="The dataset to fit on.", examples=["ds_3f9a0c2e1b7d4a65"])
+    grid: GridSpec = Field(description="How to discretise the state (and action).")
+    estimator: EstimatorSpec = Field(
+        default_factory=EstimatorSpec, description="How to estimate P and R with uncertainty."
+    )
+
+
+class Coverage(_Schema):
+    """How well the data cover the grid."""
+
+    cells: int = Field(description="Cells of the grid.", examples=[36])
+    visited_cells: int = Field(description="Cells with at least one transition.", examples=[30])
+    transitions: int = Field(description="Transitions counted.", examples=[9990])
+    per_action: list[int] = Field(
+        description="Transitions per action index.", examples=[[5000, 4990]]
+    )
+    per_visited_cell_min: int = Field(
+        description="Fewest transitions from a visited cell.", examples=[4]
+    )
+    per_visited_cell_median: float = Field(
+        description="Median transitions from a visited cell.", examples=[250.0]
+    )
+    per_visited_pair_min: int = Field(
+        description="Fewest transitions of a tried (cell, action) pair.", examples=[1]
+    )
+    pairs_untried: int = Field(
+        description="(cell, action) pairs never tried in visited cells.", examples=[12]
+    )
+    unvisited_neighbours: int = Field(
+        description="Unvisited cells that border visited ones.", examples=[3]
+    )
+    clipped: dict[str, int] = Field(
+        description="State values outside the edges (clipped to the border), per dimension.",
+        examples=[{"level": 0}],
+    )
+    clipped_rows: int = Field(
+        description="Rows with at least one clipped state value.", examples=[0]
+    )
+
+
+class ModelSummary(_Schema):
+    """What was fitted."""
+
+    cells: int = Field(description="Number of grid cells S.", examples=[36])
+    actions: int = Field(description="Number of actions A.", examples=[2])
+    shape: list[int] = Field(description="Bins per state dimension.", examples=[[6, 6]])
+    edges: dict[str, list[float]] = Field(
+        description=(
+            "Resolved bin edges per state dimension (the values, for a discrete dimension)."
+        ),
+        examples=[{"level": [0.0, 0.5, 1.0]}],
+    )
+    action_values: list[float] = Field(
+        description="Per action index, the logged action code (or the bin centre).",
+        examples=[[0.0, 1.0]],
+    )
+    coverage: Coverage = Field(description="How well the data cover the grid.")
+    warnings: list[str] = Field(description="Things worth knowing about the fit.", examples=[[]])
+
+
+class ModelPublic(_Schema):
+    """A fitted model."""
+
+    id: str = Field(description="Model id.", examples=["md_7b6a5c4d3e2f1a0b"])
+    created_at: str = _CREATED
+    status: ResourceStatus = _STATUS
+    job_id: str | None = _JOB_ID
+    dataset_id: str = Field(
+        description="The dataset it was fitted on.", examples=["ds_3f9a0c2e1b7d4a65"]
+    )
+    grid: GridSpec = Field(description="The grid as requested.")
+    estimator: EstimatorSpec = Field(description="The estimator as requested.")
+    summary: ModelSummary | None = Field(default=None, description="What was fitted (once ready).")
+    error: Problem | None = Field(default=None, description="Why the fit failed.", examples=[None])
+
+
+class ModelsPublic(_Schema):
+    """A page of models."""
+
+    data: list[ModelPublic] = Field(description="The models on this page, oldest first.")
+    count: int = Field(description="Total number of models.", examples=[1])
+
+
+# --- policies -------------------------------------------------------------------------------
+
+
+class PolicyCreate(SolveSpec):
+    """Solve a model for a certain-optimal policy: the solve spec plus the model id."""
+
+    model_id: str = Field(description="The model to solve.", examples=["md_7b6a5c4d3e2f1a0b"])
+
+    def solve_spec(self) -> SolveSpec:
+        """The :class:`core.spec.SolveSpec` part of the request."""
+        return SolveSpec.model_validate(self.model_dump(exclude={"model_id"}))
+
+
+class PolicyPublic(_Schema):
+    """A policy resource (its report is at GET /v1/policies/{id})."""
+
+    id: str = Field(description="Policy id.", examples=["po_9a8b7c6d5e4f3a2b"])
+    created_at: str = _CREATED
+    status: ResourceStatus = _STATUS
+    job_id: str | None = _JOB_ID
+    model_id: str = Field(description="The model it solves.", examples=["md_7b6a5c4d3e2f1a0b"])
+    solve: SolveSpec = Field(description="The solve as requested.")
+    error: Problem | None = Field(
+        default=None, description="Why the solve failed.", examples=[None]
+    )
+
+
+class PolicyAccepted(_Schema):
+    """The answer to POST /v1/policies: the solve runs as a job."""
+
+    id: str = Field(description="Policy id.", examples=["po_9a8b7c6d5e4f3a2b"])
+    job_id: str = Field(
+        description="The solve job; poll GET /v1/jobs/{job_id}.", examples=["jb_5e0c1d2f3a4b5c6d"]
+    )
+    status: ResourceStatus = _STATUS
+
+
+class PoliciesPublic(_Schema):
+    """A page of policies."""
+
+    data: list[PolicyPublic] = Field(description="The policies on this page, oldest first.")
+    count: int = Field(description="Total number of policies.", examples=[1])
+
+
+class PolicyTableRow(CellPolicy):
+    """The policy in one cell for one ξ (the JSON form of the CSV policy table)."""
+
+    xi: float = Field(description="ξ of the solution this row belongs to.", examples=[1.0])
+
+
+class PolicyTable(_Schema):
+    """The policy table: one row per (ξ, cell), solutions in request order."""
+
+    data: list[PolicyTableRow] = Field(description="The rows.")
+    count: int = Field(description="Number of rows.", examples=[36])
+
+
+class ActRequest(_Schema):
+    """One state vector or several; each has one value per state key of the log spec."""
+
+    state: list[float] | None = Field(
+        default=None, description="One state vector.", examples=[[110.0, 0.2]]
+    )
+    states: list[list[float]] | None = Field(
+        default=None,
+        description="Several state vectors.",
+        examples=[[[110.0, 0.2], [95.0, 0.4]]],
+    )
+    xi: float | None = Field(
+        default=None,
+        description="Which ξ of a sweep to use; required when the policy holds several.",
+        examples=[None],
+    )
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> ActRequest:
+        if (self.state is None) == (self.states is None):
+            msg = "give exactly one of 'state' (one vector) or 'states' (a list of vectors)"
+            raise ValueError(msg)
+        if self.states is not None and not self.states:
+            msg = "'states' must hold at least one state vector"
+            raise ValueError(msg)
+        return self
+
+    def vectors(self) -> list[list[float]]:
+        """The state vectors as a list (one entry for ``state``)."""
+        return [self.state] if self.state is not None else list(self.states or [])
+
+
+class ActResult(_Schema):
+    """What the policy suggests in one state."""
+
+    state: list[float] = Field(description="The state vector as given.", examples=[[110.0, 0.2]])
+    cell: int = Field(description="Grid cell of the state (row-major id).", examples=[14])
+    index: list[int] = Field(description="Bin index per dimension.", examples=[[2, 2]])
+    clipped: bool = Field(
+        description="Whether a value lay outside the grid (clipped to the border).",
+        examples=[False],
+    )
+    probs: list[float] = Field(description="π(a|cell) per action index.", examples=[[0.0, 1.0]])
+    action: int = Field(
+        description="The suggested action index (highest π, lowest index on ties).",
+        examples=[1],
+    )
+    action_value: float = Field(
+        description="The suggested action's logged code (or bin centre).", examples=[1.0]
+    )
+    q: list[float] = Field(description="Q(cell, a) per action.", examples=[[41.2, 43.0]])
+    sigma_q: list[float] = Field(description="σQ(cell, a) per action.", examples=[[2.1, 1.9]])
+    q_u: list[float] = Field(
+        description="Q − ξσQ per action (the guaranteed performance).", examples=[[39.1, 41.1]]
+    )
+
+
+class ActionsPublic(_Schema):
+    """The policy's suggestion for each state, in request order."""
+
+    data: list[ActResult] = Field(description="One entry per state.")
+    count: int = Field(description="Number of states.", examples=[1])

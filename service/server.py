@@ -1,0 +1,35 @@
+"""Run the service with uvicorn: :func:`serve` (what ``sigmaq serve`` calls)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import uvicorn
+
+from service.main import create_app
+from service.settings import Settings
+
+__all__ = ["serve"]
+
+
+def serve(
+    *, host: str | None = None, port: int | None = None, data_dir: Path | None = None
+) -> None:
+    """Serve the API until interrupted.
+
+    Arguments that are given override the ``SIGMAQ_*`` environment variables; the rest come
+    from :class:`~service.settings.Settings`.
+
+    Raises:
+        pydantic.ValidationError: The configuration is invalid, for example binding to a
+            non-loopback address without API keys, or an unwritable data directory.
+    """
+    overrides: dict[str, Any] = {
+        key: value
+        for key, value in (("host", host), ("port", port), ("data_dir", data_dir))
+        if value is not None
+    }
+    settings = Settings(**overrides)
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")

@@ -1,0 +1,115 @@
+"""Policies: submit a solve, and read its report, table and suggested actions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from core.errors import SpecError
+from core.pipeline import act
+from core.report import policy_table
+from core.spec import LogSpec, StatesStart
+from service import catalog
+from service.errors import Conflict
+from service.executor import JobExecutor
+from service.schemas import (
+    ActionsPublic,
+    ActRequest,
+    ActResult,
+    PolicyCreate,
+    PolicyTable,
+    PolicyTableRow,
+)
+from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.tasks import load_grid, load_report, load_report_bytes
+
+__all__ = ["accept_policy", "policy_actions", "policy_csv", "policy_json", "report_bytes"]
+
+
+def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) -> ResourceRow:
+    """Create a policy of a ready model and queue its solve (always a job)."""
+    model = catalog.require_ready(store, "model", body.model_id, purpose="to solve it")
+    solve = body.solve_spec()
+    start = solve.start
+    log = LogSpec.model_validate(model.request["log"])
+    if isinstance(start, StatesStart) and len(start.states[0]) != len(log.state):
+        msg = (
+            f"start.states must have {len(log.state)} values each (one per state key "
+            f"{log.state!r}), got {len(start.states[0])}"
+        )
+        raise SpecError(msg)
+    policy_id = new_id("policy")
+    job = JobRow(
+        id=new_id("job"),
+        kind="solve",
+        target_id=policy_id,
+        created_at=utc_now(),
+        status="queued",
+    )
+    row = ResourceRow(
+        id=policy_id,
+        kind="policy",
+        created_at=utc_now(),
+        status="processing",
+        parent_id=model.id,
+        job_id=job.id,
+        request={"model_id": model.id, "solve": solve.model_dump(mode="json")},
+    )
+    store.insert(row, job)
+    executor.submit(job.id)
+    return row
+
+
+def _ready(store: Store, policy_id: str) -> ResourceRow:
+    """The policy if solved; 409 while its job runs (with Retry-After) or after it failed."""
+    row = catalog.require(store, "policy", policy_id)
+    if row.status == "processing":
+        job = store.get_job(row.job_id or "")
+        state = "waiting" if job is None else f"{job.status}, {100 * job.progress:.0f} % done"
+        msg = (
+            f"policy {policy_id!r} is not solved yet (job {row.job_id} {state}); poll "
+            f"GET /v1/jobs/{row.job_id} and retry when it has succeeded"
+        )
+        raise Conflict(msg, job_id=row.job_id, headers={"Retry-After": "1"})
+    if row.status == "failed":
+        reason = (row.error or {}).get("detail", "unknown reason")
+        msg = f"policy {policy_id!r} has no report: its solve failed ({reason})"
+        raise Conflict(msg, job_id=row.job_id, error=row.error)
+    return row
+
+
+def report_bytes(store: Store, data_dir: Path, policy_id: str) -> bytes:
+    """The stored report JSON of a solved policy."""
+    _ready(store, policy_id)
+    return load_report_bytes(data_dir, policy_id)
+
+
+def policy_json(store: Store, data_dir: Path, policy_id: str) -> PolicyTable:
+    """The policy table as JSON rows, one per (ξ, cell)."""
+    _ready(store, policy_id)
+    report = load_report(data_dir, policy_id)
+    rows = [PolicyTableRow(xi=s.xi, **c.model_dump()) for s in report.solutions for c in s.cells]
+    return PolicyTable(data=rows, count=len(rows))
+
+
+def policy_csv(store: Store, data_dir: Path, policy_id: str) -> str:
+    """The policy table as CSV text (:func:`core.report.policy_table`)."""
+    _ready(store, policy_id)
+    return policy_table(load_report(data_dir, policy_id))
+
+
+def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:
+    """What the policy suggests for each state of the request."""
+    row = _ready(store, policy_id)
+    report = load_report(data_dir, policy_id)
+    grid = load_grid(data_dir, row.request["model_id"])
+    vectors = body.vectors()
+    widths = sorted({len(v) for v in vectors})
+    if widths != [len(grid.dims)]:
+        msg = (
+            f"each state must have {len(grid.dims)} values (one per state key "
+            f"{grid.names!r}), got lengths {widths!r}"
+        )
+        raise SpecError(msg, expected=len(grid.dims), found=widths)
+    results = act(report, grid, vectors, xi=body.xi)
+    data = [ActResult(state=v, **r) for v, r in zip(vectors, results, strict=True)]
+    return ActionsPublic(data=data, count=len(data))

@@ -1,0 +1,268 @@
+"""The work behind each resource: ingest a log, fit a model, solve a policy.
+
+Each task reads its inputs from the data directory, calls one :mod:`core` function, writes
+its artifacts atomically and returns the summary that goes into the resource's row (the
+caller commits the row only after the task returned, so a ready row always has its
+artifacts). Tasks run in a worker (as jobs) or, for small inputs, in a request thread.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from core import table
+from core.errors import LogReadError
+from core.grid import Grid
+from core.logs import LogStats, read_log
+from core.pipeline import FittedModel, fit_model, solve_model
+from core.report import Report
+from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
+from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
+from service.atomic import atomic_path, write_json, write_npz
+from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
+from service.store import Store
+from service.worker import ProgressReporter, WorkerContext
+
+__all__ = [
+    "fit_dataset_model",
+    "ingest_dataset",
+    "load_grid",
+    "load_report_bytes",
+    "run_task",
+    "solve_policy",
+]
+
+Progress = Callable[..., None] | None
+
+
+def _parquet_source(path: Path, chunk_rows: int) -> Callable[[], Iterator[pd.DataFrame]]:
+    def source() -> Iterator[pd.DataFrame]:
+        parquet = pq.ParquetFile(path)
+        for batch in parquet.iter_batches(batch_size=chunk_rows):
+            yield batch.to_pandas()
+
+    return source
+
+
+def _log_dump(spec: LogSpec) -> dict[str, Any]:
+    """The log spec as JSON that validates again.
+
+    ``LogSpec`` refuses options of the other format that were *set*, and a full dump sets
+    every field, so ``LogSpec.model_validate(spec.model_dump())`` fails for every spec (see
+    the report: core/spec.py should compare with the defaults instead). Dumping only the set
+    fields round-trips and keeps the stored model and report loadable.
+    """
+    return spec.model_dump(mode="json", exclude_unset=True)
+
+
+def _scrubbed(err: LogReadError, path: Path) -> LogReadError:
+    """The same error without the server-side path of the upload (clients never see it)."""
+    text = str(path)
+    fields = {k: _UPLOAD if v == text else v for k, v in err.fields.items()}
+    return type(err)(err.message.replace(text, _UPLOAD), **fields)
+
+
+_UPLOAD = "the uploaded log"
+
+
+def ingest_dataset(
+    context: WorkerContext, dataset_id: str, request: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """Parse a dataset's uploaded log into its canonical Parquet table.
+
+    Progress is reported per chunk as ``k / (k + 10)`` after ``k`` chunks: the reader does not
+    know the number of rows in advance, and this stays monotone and below 1.
+
+    Returns:
+        The :class:`~service.schemas.DatasetSummary` as a JSON object.
+    """
+    directory = resource_dir(context.data_dir, "dataset", dataset_id)
+    spec = LogSpec.model_validate(request["spec"])
+    stats = LogStats()
+    source = directory / SOURCE
+    with atomic_path(directory / TABLE) as tmp:
+        writer: pq.ParquetWriter | None = None
+        try:
+            chunks = read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
+            for k, chunk in enumerate(chunks, start=1):
+                batch = pa.Table.from_pandas(chunk, preserve_index=False)
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, batch.schema)
+                writer.write_table(batch)
+                if progress is not None:
+                    progress(k / (k + 10))
+        except LogReadError as err:
+            raise _scrubbed(err, source) from None
+        finally:
+            if writer is not None:
+                writer.close()
+    return _dataset_summary(stats, spec)
+
+
+def _dataset_summary(stats: LogStats, spec: LogSpec) -> dict[str, Any]:
+    details = stats.to_dict()
+    # The server-side path of the upload is no business of the client's.
+    details.pop("path", None)
+    time_range = None
+    if details["time_min"] is not None and details["time_max"] is not None:
+        time_range = TimeRange(start=details["time_min"], end=details["time_max"])
+    summary = DatasetSummary(
+        rows=stats.rows,
+        transitions=stats.transitions,
+        episodes=stats.episodes,
+        columns=table.canonical_columns(spec.state),
+        fields=stats.columns,
+        time_range=time_range,
+        dropped_rows=stats.dropped_rows,
+        warnings=list(stats.warnings),
+        stats=details,
+    )
+    return summary.model_dump(mode="json")
+
+
+def fit_dataset_model(
+    context: WorkerContext, model_id: str, request: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """Fit a model on its dataset's canonical table and store it as npz + JSON.
+
+    Progress: the pass that fits the grid (when the spec needs the data) is the first half,
+    the counting pass the second, each by rows read over the dataset's rows.
+
+    Returns:
+        The :class:`~service.schemas.ModelSummary` as a JSON object.
+    """
+    parquet = resource_dir(context.data_dir, "dataset", request["dataset_id"]) / TABLE
+    total = max(int(request["dataset_rows"]), 1)
+
+    def on_rows(stage: str, rows: int) -> None:
+        if progress is not None:
+            progress((0.0 if stage == "grid" else 0.5) + 0.5 * min(rows / total, 1.0))
+
+    model = fit_model(
+        _parquet_source(parquet, context.chunk_rows),
+        LogSpec.model_validate(request["log"]),
+        GridSpec.model_validate(request["grid"]),
+        EstimatorSpec.model_validate(request["estimator"]),
+        progress=on_rows,
+        max_cells=context.max_cells,
+    )
+    directory = resource_dir(context.data_dir, "model", model_id)
+    directory.mkdir(parents=True, exist_ok=True)
+    write_npz(directory / ARRAYS, model.to_arrays())
+    write_json(directory / METADATA, {**model.to_metadata(), "log": _log_dump(model.log)})
+    return _model_summary(model)
+
+
+def _model_summary(model: FittedModel) -> dict[str, Any]:
+    grid, cov, t = model.grid, model.coverage, model.tally
+    visited_pairs = cov.pair_visits[cov.pair_visits > 0]
+    cell_visits = cov.cell_visits[cov.visited]
+    warnings = []
+    unvisited = grid.n_cells - cov.n_visited
+    if unvisited:
+        warnings.append(f"{unvisited} of {grid.n_cells} cells have no data")
+    untried = int(cov.untried.sum())
+    if untried:
+        warnings.append(f"{untried} (cell, action) pairs were never tried in visited cells")
+    if t.clipped_rows:
+        warnings.append(f"{t.clipped_rows} row(s) had state values outside the grid (clipped)")
+    coverage = Coverage(
+        cells=grid.n_cells,
+        visited_cells=cov.n_visited,
+        transitions=model.counts.n_transitions,
+        per_action=[int(v) for v in cov.pair_visits.sum(axis=0)],
+        per_visited_cell_min=int(cell_visits.min()) if cell_visits.size else 0,
+        per_visited_cell_median=float(np.median(cell_visits)) if cell_visits.size else 0.0,
+        per_visited_pair_min=int(visited_pairs.min()) if visited_pairs.size else 0,
+        pairs_untried=untried,
+        unvisited_neighbours=int(cov.unvisited_neighbours.size),
+        clipped={d.name: int(n) for d, n in zip(grid.dims, t.clipped, strict=True)},
+        clipped_rows=t.clipped_rows,
+    )
+    summary = ModelSummary(
+        cells=grid.n_cells,
+        actions=grid.n_actions,
+        shape=list(grid.shape),
+        edges={d.name: d.points.tolist() for d in grid.dims},
+        action_values=grid.action.centres().tolist(),
+        coverage=coverage,
+        warnings=warnings,
+    )
+    return summary.model_dump(mode="json")
+
+
+def load_grid(data_dir: Path, model_id: str) -> Grid:
+    """The fitted grid of a stored model (reads only the grid's arrays from the npz)."""
+    directory = resource_dir(data_dir, "model", model_id)
+    metadata = json.loads((directory / METADATA).read_text(encoding="utf-8"))
+    with np.load(directory / ARRAYS, allow_pickle=False) as arrays:
+        return Grid.from_parts(arrays, metadata["grid"])
+
+
+def _load_model(data_dir: Path, model_id: str) -> FittedModel:
+    directory = resource_dir(data_dir, "model", model_id)
+    metadata = json.loads((directory / METADATA).read_text(encoding="utf-8"))
+    with np.load(directory / ARRAYS, allow_pickle=False) as npz:
+        arrays = {name: npz[name] for name in npz.files}
+    return FittedModel.from_parts(arrays, metadata)
+
+
+def solve_policy(
+    context: WorkerContext, policy_id: str, request: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """Solve a stored model and store the report as JSON.
+
+    Returns:
+        A small summary for the row: ξ values, whether every solve converged.
+    """
+    model = _load_model(context.data_dir, request["model_id"])
+    report = solve_model(model, SolveSpec.model_validate(request["solve"]), progress=progress)
+    directory = resource_dir(context.data_dir, "policy", policy_id)
+    directory.mkdir(parents=True, exist_ok=True)
+    document = report.model_dump(mode="json")
+    document["spec"]["log"] = _log_dump(report.spec.log)
+    write_json(directory / REPORT, document)
+    return {
+        "xi": [s.xi for s in report.solutions],
+        "converged": all(s.convergence.converged for s in report.solutions),
+    }
+
+
+def load_report_bytes(data_dir: Path, policy_id: str) -> bytes:
+    """The stored report's JSON, as written (served without re-encoding)."""
+    return (resource_dir(data_dir, "policy", policy_id) / REPORT).read_bytes()
+
+
+def load_report(data_dir: Path, policy_id: str) -> Report:
+    """The stored report, validated."""
+    return Report.model_validate_json(load_report_bytes(data_dir, policy_id))
+
+
+_TASKS = {"ingest": ingest_dataset, "fit": fit_dataset_model, "solve": solve_policy}
+
+
+def run_task(
+    context: WorkerContext, kind: str, target_id: str, reporter: ProgressReporter
+) -> dict[str, Any]:
+    """Run the task of a job: look the target's request up and dispatch on ``kind``.
+
+    Raises:
+        LookupError: The target resource no longer exists (deleted while queued).
+    """
+    store = Store(context.db_path)
+    row = next(
+        (r for r in (store.get(k, target_id) for k in ("dataset", "model", "policy")) if r),
+        None,
+    )
+    if row is None:
+        msg = f"resource {target_id!r} was deleted before its job ran"
+        raise LookupError(msg)
+    return _TASKS[kind](context, target_id, row.request, reporter)

@@ -1,0 +1,219 @@
+"""The whole flow through the real app: upload → model → policy → report, table, act."""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from fastapi.testclient import TestClient
+from scipy.stats import norm
+
+from tests.service.conftest import (
+    ESTIMATOR,
+    GAMMA,
+    GRID,
+    LOG_SPEC,
+    N_STATES,
+    chain_log,
+    upload,
+    wait_job,
+)
+
+LOG = chain_log()
+
+
+def _value_iteration(log: str, gamma: float) -> np.ndarray:
+    """Q of the maximum-likelihood MDP of the log, by plain value iteration (shape (S, A))."""
+    df = pd.read_csv(io.StringIO(log))
+    df["nx"] = df.groupby("episode")["x"].shift(-1)
+    df = df.dropna(subset=["nx"])
+    df["nx"] = df["nx"].astype(int)
+    n = np.zeros((N_STATES, 2, N_STATES))
+    rsum = np.zeros((N_STATES, 2, N_STATES))
+    for row in df.itertuples():
+        n[row.x, row.a, row.nx] += 1
+        rsum[row.x, row.a, row.nx] += row.r
+    p = n / n.sum(axis=2, keepdims=True)
+    r_mean = np.where(n > 0, rsum / np.maximum(n, 1), 0.0)
+    expected_r = (p * r_mean).sum(axis=2)
+    q = np.zeros((N_STATES, 2))
+    for _ in range(5000):
+        q = expected_r + gamma * p @ q.max(axis=1)
+    return q
+
+
+@pytest.fixture(scope="module")
+def dataset(client: TestClient) -> dict[str, Any]:
+    response = upload(client, LOG)
+    assert response.status_code == 201, response.text
+    body: dict[str, Any] = response.json()
+    return body
+
+
+@pytest.fixture(scope="module")
+def model(client: TestClient, dataset: dict[str, Any]) -> dict[str, Any]:
+    response = client.post(
+        "/v1/models", json={"dataset_id": dataset["id"], "grid": GRID, "estimator": ESTIMATOR}
+    )
+    assert response.status_code == 201, response.text
+    body: dict[str, Any] = response.json()
+    return body
+
+
+def _solve(client: TestClient, model_id: str, **solve: Any) -> str:
+    body = {"model_id": model_id, "gamma": GAMMA, "xi": 0.0, **solve}
+    response = client.post("/v1/policies", json=body)
+    assert response.status_code == 202, response.text
+    accepted = response.json()
+    assert accepted["status"] == "processing"
+    job = wait_job(client, accepted["job_id"])
+    assert job["status"] == "succeeded", job
+    assert job["progress"] == 1.0
+    policy_id: str = accepted["id"]
+    return policy_id
+
+
+def test_upload_returns_the_summary_of_the_log(dataset: dict[str, Any]) -> None:
+    assert dataset["id"].startswith("ds_")
+    assert dataset["status"] == "ready"
+    assert dataset["job_id"] is None
+    assert dataset["size_bytes"] == len(LOG.encode())
+    summary = dataset["summary"]
+    assert summary["rows"] == 12 * 40
+    assert summary["episodes"] == 12
+    assert summary["transitions"] == 12 * 39
+    assert summary["time_range"] == {"start": 0.0, "end": 19.5}
+    assert summary["columns"] == [
+        "episode",
+        "step",
+        "time",
+        "s.x",
+        "action",
+        "reward",
+        "ns.x",
+        "terminated",
+        "truncated",
+    ]
+    assert "path" not in summary["stats"]
+
+
+def test_the_dataset_is_listed_fetched_and_previewed(
+    client: TestClient, dataset: dict[str, Any]
+) -> None:
+    assert client.get(f"/v1/datasets/{dataset['id']}").json() == dataset
+    listed = client.get("/v1/datasets").json()
+    assert dataset in listed["data"]
+    preview = client.get(f"/v1/datasets/{dataset['id']}/preview", params={"rows": 3}).json()
+    first = next(csv.DictReader(io.StringIO(LOG)))
+    assert preview["count"] == 3
+    assert preview["total_rows"] == 12 * 40
+    row = dict(zip(preview["columns"], preview["rows"][0], strict=True))
+    assert (row["episode"], row["step"], row["time"]) == (0, 0, 0.0)
+    assert row["s.x"] == float(first["x"])
+    assert row["reward"] == pytest.approx(float(first["r"]))
+
+
+def test_the_model_reports_cells_edges_and_coverage(model: dict[str, Any]) -> None:
+    assert model["id"].startswith("md_")
+    summary = model["summary"]
+    assert (summary["cells"], summary["actions"]) == (4, 2)
+    assert summary["edges"] == {"x": [0.0, 1.0, 2.0, 3.0]}
+    cov = summary["coverage"]
+    assert cov["visited_cells"] == 4
+    assert cov["transitions"] == 12 * 39
+    assert sum(cov["per_action"]) == 12 * 39
+
+
+def test_the_expectation_optimal_report_matches_plain_value_iteration(
+    client: TestClient, model: dict[str, Any]
+) -> None:
+    policy_id = _solve(client, model["id"], xi=0.0, policy="deterministic")
+    report = client.get(f"/v1/policies/{policy_id}").json()
+    (solution,) = report["solutions"]
+    q = np.array([c["q"] for c in solution["cells"]])
+    np.testing.assert_allclose(q, _value_iteration(LOG, GAMMA), rtol=1e-6, atol=1e-8)
+    assert [c["action"] for c in solution["cells"]] == [1, 1, 1, 1]
+    assert report["spec"]["solve"]["gamma"] == GAMMA
+
+
+def test_the_policy_table_is_json_and_csv_with_the_same_rows(
+    client: TestClient, model: dict[str, Any]
+) -> None:
+    policy_id = _solve(client, model["id"], xi=1.0)
+    report = client.get(f"/v1/policies/{policy_id}").json()
+    table = client.get(f"/v1/policies/{policy_id}/table").json()
+    assert table["count"] == N_STATES
+    cells = report["solutions"][0]["cells"]
+    assert [{k: v for k, v in r.items() if k != "xi"} for r in table["data"]] == cells
+    assert {r["xi"] for r in table["data"]} == {1.0}
+    response = client.get(f"/v1/policies/{policy_id}/table", params={"format": "csv"})
+    assert response.headers["content-type"].startswith("text/csv")
+    rows = list(csv.DictReader(io.StringIO(response.text)))
+    assert [int(r["cell"]) for r in rows] == [0, 1, 2, 3]
+    for r, c in zip(rows, cells, strict=True):
+        assert float(r["p[0]"]) == c["probs"][0]
+        assert float(r["q_u[1]"]) == c["q_u"][1]
+
+
+def test_act_gives_the_report_entries_of_each_state_cell(
+    client: TestClient, model: dict[str, Any]
+) -> None:
+    policy_id = _solve(client, model["id"], xi=1.0)
+    cells = client.get(f"/v1/policies/{policy_id}").json()["solutions"][0]["cells"]
+    one = client.post(f"/v1/policies/{policy_id}/act", json={"state": [2.0]}).json()
+    assert one["count"] == 1
+    (got,) = one["data"]
+    assert (got["state"], got["cell"], got["clipped"]) == ([2.0], 2, False)
+    assert (got["q"], got["sigma_q"], got["q_u"]) == (
+        cells[2]["q"],
+        cells[2]["sigma_q"],
+        cells[2]["q_u"],
+    )
+    assert got["probs"] == cells[2]["probs"]
+    assert got["action"] == int(np.argmax(cells[2]["probs"]))
+    for q, s, qu in zip(got["q"], got["sigma_q"], got["q_u"], strict=True):
+        assert qu == pytest.approx(q - 1.0 * s)
+    many = client.post(
+        f"/v1/policies/{policy_id}/act", json={"states": [[0.0], [3.0], [1.0]]}
+    ).json()
+    assert [d["cell"] for d in many["data"]] == [0, 3, 1]
+
+
+def test_a_xi_sweep_gives_the_percentile_performance_curve(
+    client: TestClient, model: dict[str, Any]
+) -> None:
+    xis = [0.0, 0.5, 1.0, 2.0]
+    policy_id = _solve(client, model["id"], xi=xis)
+    report = client.get(f"/v1/policies/{policy_id}").json()
+    curve = report["curve"]
+    assert [p["xi"] for p in curve] == xis
+    for p in curve:
+        assert p["confidence"] == pytest.approx(norm.cdf(p["xi"]))
+        assert p["guaranteed"] == pytest.approx(p["expected"] - p["xi"] * p["sigma"])
+    guaranteed = [p["guaranteed"] for p in curve]
+    # Asking for more confidence can only lower the guaranteed value.
+    assert all(a >= b - 1e-9 for a, b in itertools.pairwise(guaranteed))
+    assert all(math.isfinite(g) for g in guaranteed)
+    table = client.get(f"/v1/policies/{policy_id}/table").json()
+    assert table["count"] == len(xis) * N_STATES
+    acted = client.post(f"/v1/policies/{policy_id}/act", json={"state": [1.0], "xi": 2.0}).json()[
+        "data"
+    ][0]
+    assert acted["q_u"] == report["solutions"][3]["cells"][1]["q_u"]
+
+
+def test_the_policy_resource_lists_its_request(client: TestClient, model: dict[str, Any]) -> None:
+    policy_id = _solve(client, model["id"], xi=0.5, method="diagonal")
+    status = client.get(f"/v1/policies/{policy_id}/status").json()
+    assert (status["status"], status["model_id"]) == ("ready", model["id"])
+    assert status["solve"]["method"] == "diagonal"
+    listed = client.get("/v1/policies").json()
+    assert policy_id in [p["id"] for p in listed["data"]]
+    spec = client.get(f"/v1/datasets/{model['dataset_id']}").json()["spec"]
+    assert {k: spec[k] for k in LOG_SPEC} == LOG_SPEC

@@ -1,0 +1,58 @@
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from service.openapi import generate
+
+SPEC = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
+
+
+@pytest.fixture(scope="module")
+def current() -> str:
+    return generate()
+
+
+@pytest.fixture(scope="module")
+def doc(current: str) -> dict[str, Any]:
+    parsed: dict[str, Any] = json.loads(current)
+    return parsed
+
+
+def test_the_committed_openapi_document_matches_the_app(current: str) -> None:
+    assert SPEC.exists(), (
+        "openapi/openapi.json is missing; run: sigmaq openapi --out openapi/openapi.json"
+    )
+    assert SPEC.read_text(encoding="utf-8") == current, (
+        "openapi/openapi.json is out of date; run: sigmaq openapi --out openapi/openapi.json"
+    )
+
+
+def test_every_operation_and_property_is_documented(doc: dict[str, Any]) -> None:
+    for path, item in doc["paths"].items():
+        for method, op in item.items():
+            assert op.get("description") or op.get("summary"), f"{method} {path}"
+    for name, schema in doc["components"]["schemas"].items():
+        for prop, body in schema.get("properties", {}).items():
+            assert "description" in body or "$ref" in body or "allOf" in body, f"{name}.{prop}"
+
+
+def test_every_error_response_is_documented_as_problem_json(doc: dict[str, Any]) -> None:
+    problem = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}}
+    seen = 0
+    for path, item in doc["paths"].items():
+        for method, op in item.items():
+            for status, response in op["responses"].items():
+                if int(status) >= 400:
+                    assert response["content"] == problem, f"{method} {path} {status}"
+                    seen += 1
+    assert seen > 20
+    assert "HTTPValidationError" not in doc["components"]["schemas"]
+
+
+def test_the_document_is_sorted_indented_and_ends_with_a_newline(current: str) -> None:
+    assert (
+        current
+        == json.dumps(json.loads(current), sort_keys=True, indent=2, ensure_ascii=False) + "\n"
+    )
