@@ -131,9 +131,35 @@ class Tally:
     clipped_actions: int
 
 
+class _CountStack:
+    """Adds chunk counts like a binary counter: two sums of equally many chunks are merged.
+
+    Each ``+`` re-sorts both operands, so adding every chunk to one running total costs
+    O(k² · chunk) for k chunks when the distinct transitions keep growing; merging equal-sized
+    partial sums costs O(k log k · chunk) and holds at most log₂ k partial sums.
+    """
+
+    def __init__(self, n_states: int, n_actions: int) -> None:
+        self._empty = TransitionCounts.empty(n_states, n_actions)
+        self._stack: list[tuple[int, TransitionCounts]] = []
+
+    def push(self, counts: TransitionCounts) -> None:
+        level = 0
+        while self._stack and self._stack[-1][0] == level:
+            counts = self._stack.pop()[1] + counts
+            level += 1
+        self._stack.append((level, counts))
+
+    def total(self) -> TransitionCounts:
+        out = self._empty
+        for _, counts in reversed(self._stack):
+            out = counts + out
+        return out
+
+
 @dataclass
 class _Acc:
-    counts: TransitionCounts
+    counts: _CountStack
     clipped: NDArray[np.int64]
     start: dict[int, int] = field(default_factory=dict)
     terminated: set[int] = field(default_factory=set)
@@ -172,13 +198,13 @@ def tally(
     rule = holdout or Holdout()
     s_cols = table.state_columns(grid.names)
     ns_cols = table.next_state_columns(grid.names)
-    acc = _Acc(TransitionCounts.empty(grid.n_cells, grid.n_actions), np.zeros(len(grid.dims), int))
+    acc = _Acc(_CountStack(grid.n_cells, grid.n_actions), np.zeros(len(grid.dims), np.int64))
     for chunk in chunks:
         _add_chunk(acc, chunk, grid, rule, s_cols, ns_cols)
         if progress is not None:
             progress(acc.rows)
     return Tally(
-        acc.counts,
+        acc.counts.total(),
         _episodes(acc, rule),
         acc.rows,
         acc.dropped,
@@ -237,14 +263,16 @@ def _add_chunk(
         acc.clipped_actions += int(
             ((a < grid.action.points[0]) | (a > grid.action.points[-1])).sum()
         )
-    acc.counts = acc.counts + TransitionCounts.from_transitions(
-        state[keep],
-        act_idx,
-        nxt,
-        reward[keep],
-        terminated[keep],
-        n_states=grid.n_cells,
-        n_actions=grid.n_actions,
+    acc.counts.push(
+        TransitionCounts.from_transitions(
+            state[keep],
+            act_idx,
+            nxt,
+            reward[keep],
+            terminated[keep],
+            n_states=grid.n_cells,
+            n_actions=grid.n_actions,
+        )
     )
 
 
@@ -259,9 +287,11 @@ def _episodes(acc: _Acc, rule: Holdout) -> Episodes:
     episode = np.concatenate([np.zeros(0, np.int64), *acc.episode_ids])
     step = np.concatenate([np.zeros(0, np.int64), *acc.steps])
     rewards = np.concatenate([np.zeros(0), *acc.rewards])
-    order = np.lexsort((step, episode))
+    de, ds = np.diff(episode), np.diff(step)
+    if not np.all((de > 0) | ((de == 0) & (ds > 0))):
+        # Readers yield episodes contiguously in step order; anything else is sorted here.
+        order = np.lexsort((step, episode))
+        rewards = rewards[order]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(episode, minlength=n), out=indptr[1:])
-    return Episodes(
-        start, terminated, rule.held_out(np.arange(n, dtype=np.int64)), indptr, rewards[order]
-    )
+    return Episodes(start, terminated, rule.held_out(np.arange(n, dtype=np.int64)), indptr, rewards)
