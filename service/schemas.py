@@ -56,6 +56,13 @@ _JOB_ID = Field(
     description="The job that produces this resource (poll GET /v1/jobs/{id}); null if none.",
     examples=["jb_5e0c1d2f3a4b5c6d"],
 )
+_LOG_EXAMPLE = {"format": "csv", "state": ["level"], "action": "valve", "reward": "reward"}
+_GRID_EXAMPLE = {"dims": [{"name": "level", "kind": "uniform", "bins": 6}]}
+_ESTIMATOR_EXAMPLE = {
+    "transitions": {"kind": "dirichlet", "alpha": 1.0},
+    "rewards": {"kind": "mean"},
+}
+_SOLVE_EXAMPLE = {"xi": 1.0, "gamma": 0.99, "method": "full", "policy": "stochastic"}
 _CREATED = Field(
     description="Creation time, ISO 8601 UTC.", examples=["2026-12-13T05:00:00.000000+00:00"]
 )
@@ -95,7 +102,9 @@ def problem_response(description: str) -> dict[str, Any]:
 class Health(_Schema):
     """Liveness of the service."""
 
-    status: Literal["ok"] = Field(description="Always 'ok' when the service answers.")
+    status: Literal["ok"] = Field(
+        description="Always 'ok' when the service answers.", examples=["ok"]
+    )
     schema_version: int = Field(description="Version of the metadata schema.", examples=[1])
 
 
@@ -175,7 +184,9 @@ class DatasetSummary(_Schema):
         examples=[["level", "valve", "reward"]],
     )
     time_range: TimeRange | None = Field(
-        default=None, description="Span of the log's time key; null without one."
+        default=None,
+        description="Span of the log's time key; null without one.",
+        examples=[{"start": 0.0, "end": 3600.0}],
     )
     dropped_rows: int = Field(
         description="Rows dropped as invalid (with invalid: drop).", examples=[0]
@@ -195,7 +206,7 @@ class DatasetPublic(_Schema):
     status: ResourceStatus = _STATUS
     job_id: str | None = _JOB_ID
     size_bytes: int = Field(description="Size of the uploaded file.", examples=[1048576])
-    spec: LogSpec = Field(description="How the log is read.")
+    spec: LogSpec = Field(description="How the log is read.", examples=[_LOG_EXAMPLE])
     summary: DatasetSummary | None = Field(
         default=None, description="What the log holds (once ready)."
     )
@@ -229,9 +240,13 @@ class ModelCreate(_Schema):
     """Discretise a dataset with a grid and fit an estimator on it."""
 
     dataset_id: str = Field(description="The dataset to fit on.", examples=["ds_3f9a0c2e1b7d4a65"])
-    grid: GridSpec = Field(description="How to discretise the state (and action).")
+    grid: GridSpec = Field(
+        description="How to discretise the state (and action).", examples=[_GRID_EXAMPLE]
+    )
     estimator: EstimatorSpec = Field(
-        default_factory=EstimatorSpec, description="How to estimate P and R with uncertainty."
+        default_factory=EstimatorSpec,
+        description="How to estimate P and R with uncertainty.",
+        examples=[_ESTIMATOR_EXAMPLE],
     )
 
 
@@ -298,8 +313,10 @@ class ModelPublic(_Schema):
     dataset_id: str = Field(
         description="The dataset it was fitted on.", examples=["ds_3f9a0c2e1b7d4a65"]
     )
-    grid: GridSpec = Field(description="The grid as requested.")
-    estimator: EstimatorSpec = Field(description="The estimator as requested.")
+    grid: GridSpec = Field(description="The grid as requested.", examples=[_GRID_EXAMPLE])
+    estimator: EstimatorSpec = Field(
+        description="The estimator as requested.", examples=[_ESTIMATOR_EXAMPLE]
+    )
     summary: ModelSummary | None = Field(default=None, description="What was fitted (once ready).")
     error: Problem | None = Field(default=None, description="Why the fit failed.", examples=[None])
 
@@ -332,7 +349,7 @@ class PolicyPublic(_Schema):
     status: ResourceStatus = _STATUS
     job_id: str | None = _JOB_ID
     model_id: str = Field(description="The model it solves.", examples=["md_7b6a5c4d3e2f1a0b"])
-    solve: SolveSpec = Field(description="The solve as requested.")
+    solve: SolveSpec = Field(description="The solve as requested.", examples=[_SOLVE_EXAMPLE])
     error: Problem | None = Field(
         default=None, description="Why the solve failed.", examples=[None]
     )

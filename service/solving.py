@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from core.errors import SpecError
+from core.grid import Grid
 from core.pipeline import act
-from core.report import policy_table
+from core.report import Report, policy_table
 from core.spec import LogSpec, StatesStart
 from service import catalog
 from service.errors import Conflict
@@ -59,6 +61,18 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
     return row
 
 
+# Reports and grids never change once written and ids are never reused, so parsed copies can
+# be kept; a few suffice for clients that call act in a loop on the same policy.
+@functools.lru_cache(maxsize=8)
+def _report(data_dir: Path, policy_id: str) -> Report:
+    return load_report(data_dir, policy_id)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid(data_dir: Path, model_id: str) -> Grid:
+    return load_grid(data_dir, model_id)
+
+
 def _ready(store: Store, policy_id: str) -> ResourceRow:
     """The policy if solved; 409 while its job runs (with Retry-After) or after it failed."""
     row = catalog.require(store, "policy", policy_id)
@@ -86,7 +100,7 @@ def report_bytes(store: Store, data_dir: Path, policy_id: str) -> bytes:
 def policy_json(store: Store, data_dir: Path, policy_id: str) -> PolicyTable:
     """The policy table as JSON rows, one per (ξ, cell)."""
     _ready(store, policy_id)
-    report = load_report(data_dir, policy_id)
+    report = _report(data_dir, policy_id)
     rows = [PolicyTableRow(xi=s.xi, **c.model_dump()) for s in report.solutions for c in s.cells]
     return PolicyTable(data=rows, count=len(rows))
 
@@ -94,14 +108,14 @@ def policy_json(store: Store, data_dir: Path, policy_id: str) -> PolicyTable:
 def policy_csv(store: Store, data_dir: Path, policy_id: str) -> str:
     """The policy table as CSV text (:func:`core.report.policy_table`)."""
     _ready(store, policy_id)
-    return policy_table(load_report(data_dir, policy_id))
+    return policy_table(_report(data_dir, policy_id))
 
 
 def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:
     """What the policy suggests for each state of the request."""
     row = _ready(store, policy_id)
-    report = load_report(data_dir, policy_id)
-    grid = load_grid(data_dir, row.request["model_id"])
+    report = _report(data_dir, policy_id)
+    grid = _grid(data_dir, row.request["model_id"])
     vectors = body.vectors()
     widths = sorted({len(v) for v in vectors})
     if widths != [len(grid.dims)]:

@@ -56,3 +56,33 @@ def test_the_document_is_sorted_indented_and_ends_with_a_newline(current: str) -
         current
         == json.dumps(json.loads(current), sort_keys=True, indent=2, ensure_ascii=False) + "\n"
     )
+
+
+def _own_fields() -> list[tuple[str, str, Any]]:
+    import inspect
+
+    from pydantic import BaseModel
+
+    import service.schemas as schemas
+
+    out = []
+    for name in schemas.__all__:
+        cls = getattr(schemas, name)
+        if inspect.isclass(cls) and issubclass(cls, BaseModel):
+            own = inspect.get_annotations(cls)
+            out += [(name, f, cls.model_fields[f]) for f in own if f in cls.model_fields]
+    return out
+
+
+def test_every_service_schema_field_has_a_description_and_an_example() -> None:
+    import service.schemas as schemas
+
+    def nested(annotation: Any) -> bool:
+        text = str(annotation)
+        return any(f"service.schemas.{n}" in text for n in schemas.__all__)
+
+    fields = _own_fields()
+    assert len(fields) > 80
+    for cls, name, info in fields:
+        assert info.description, f"{cls}.{name}"
+        assert info.examples or nested(info.annotation), f"{cls}.{name}"
