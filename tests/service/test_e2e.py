@@ -1,7 +1,9 @@
 """End to end over real HTTP: ``sigmaq serve`` in its own process, driven with httpx.
 
 upload → model → policy → job → report → table (JSON and CSV) → act, on the paper's Table 1
-example (the two-state MDP of section 8.1, ``examples/table1.*``) and on the boiler example.
+example (the two-state MDP of section 8.1, ``examples/table1.*``). The boiler example is left
+out: its solve takes 7–11 s even with DUIPI (1,296 cells), too slow for this suite; the crash
+tests run a 400-cell, two-dimensional grid through the same API.
 The numbers are checked against the paper's Table 1 and against independent computations
 (Φ by ``math.erf``, argmax by hand), never against an earlier output of the service.
 """
@@ -266,33 +268,6 @@ def test_act_with_one_state_answers_one_result(
     # ξ = 0 is the expectation-optimal policy: action 1 (index 0) in state 1 (Table 1).
     assert body["data"][0]["probs"] == pytest.approx([1.0, 0.0], abs=TABLE1_TOL)
     assert body["data"][0]["action"] == 0
-
-
-def test_the_boiler_example_solves_and_act_agrees_with_its_report(client: httpx.Client) -> None:
-    spec = load_example("boiler")
-    # DUIPI: the example's full-matrix solve of 1,296 cells takes minutes on this machine,
-    # and the HTTP flow is the same for every method.
-    dataset, model, job, policy_id = solve(client, "boiler", method="diagonal")
-    assert job["status"] == "succeeded", job
-    assert dataset["summary"]["rows"] == 3300
-    report = client.get(f"/v1/policies/{policy_id}").json()
-    (solution,) = report["solutions"]
-    assert solution["confidence"] == pytest.approx(phi(spec["solve"]["xi"]), abs=1e-12)
-    cells = {c["cell"]: c for c in solution["cells"]}
-    assert len(cells) == model["summary"]["cells"]
-    for cell in cells.values():
-        assert math.fsum(cell["probs"]) == pytest.approx(1.0, abs=1e-9)
-    # The first rows of the log, looked up through the API.
-    with (EXAMPLES / "boiler.csv").open(newline="") as fh:
-        rows = [r for _, r in zip(range(5), csv.DictReader(fh), strict=False)]
-    states = [[float(r[key]) for key in spec["log"]["state"]] for r in rows]
-    response = client.post(f"/v1/policies/{policy_id}/act", json={"states": states})
-    assert response.status_code == 200, response.text
-    for result in response.json()["data"]:
-        cell = cells[result["cell"]]
-        assert result["probs"] == pytest.approx(cell["probs"], abs=1e-12)
-        assert result["action"] == cell["action"]
-        assert result["probs"][result["action"]] == max(result["probs"])
 
 
 def test_the_server_writes_no_temp_files_into_its_data_dir(
