@@ -4,15 +4,80 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Any
 
 from service.artifacts import resource_dir
-from service.errors import Conflict, NotFound
+from service.errors import Conflict, NotFound, problem_from_exception
 from service.executor import JobExecutor
-from service.store import TERMINAL, Kind, ResourceRow, Store
+from service.store import TERMINAL, JobRow, Kind, ResourceRow, Store, new_id, utc_now
 
-__all__ = ["delete_resource", "require", "require_ready"]
+__all__ = ["create_ready", "create_with_job", "delete_resource", "require", "require_ready"]
 
 _PLURAL = {"dataset": "datasets", "model": "models", "policy": "policies"}
+
+
+def create_ready(
+    store: Store,
+    kind: Kind,
+    resource_id: str,
+    *,
+    parent_id: str | None,
+    request: dict[str, Any],
+    summary: dict[str, Any],
+) -> ResourceRow:
+    """Insert a resource whose artifacts are already in place, as ``ready``."""
+    row = ResourceRow(
+        id=resource_id,
+        kind=kind,
+        created_at=utc_now(),
+        status="ready",
+        parent_id=parent_id,
+        job_id=None,
+        request=request,
+        summary=summary,
+    )
+    store.insert(row)
+    return row
+
+
+def create_with_job(
+    store: Store,
+    executor: JobExecutor,
+    kind: Kind,
+    resource_id: str,
+    *,
+    job_kind: str,
+    parent_id: str | None,
+    request: dict[str, Any],
+) -> ResourceRow:
+    """Insert a ``processing`` resource with its queued job (one transaction) and submit it.
+
+    If the executor refuses the job, the job and the resource are failed with the reason
+    before the error propagates, so no row waits for a job that will never run.
+    """
+    job = JobRow(
+        id=new_id("job"),
+        kind=job_kind,
+        target_id=resource_id,
+        created_at=utc_now(),
+        status="queued",
+    )
+    row = ResourceRow(
+        id=resource_id,
+        kind=kind,
+        created_at=utc_now(),
+        status="processing",
+        parent_id=parent_id,
+        job_id=job.id,
+        request=request,
+    )
+    store.insert(row, job)
+    try:
+        executor.submit(job.id)
+    except Exception as exc:
+        store.complete_job(job.id, "failed", error=problem_from_exception(exc))
+        raise
+    return row
 
 
 def require(store: Store, kind: Kind, resource_id: str) -> ResourceRow:

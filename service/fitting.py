@@ -14,7 +14,7 @@ from service.artifacts import resource_dir
 from service.executor import JobExecutor
 from service.schemas import ModelCreate
 from service.settings import Settings
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import ResourceRow, Store, new_id
 from service.tasks import fit_dataset_model
 from service.worker import WorkerContext
 
@@ -89,39 +89,20 @@ async def accept_model(
     }
     model_id = new_id("model")
     if rows > settings.inline_rows:
-        job = JobRow(
-            id=new_id("job"),
-            kind="fit",
-            target_id=model_id,
-            created_at=utc_now(),
-            status="queued",
-        )
-        row = ResourceRow(
-            id=model_id,
-            kind="model",
-            created_at=utc_now(),
-            status="processing",
+        return catalog.create_with_job(
+            store,
+            executor,
+            "model",
+            model_id,
+            job_kind="fit",
             parent_id=dataset.id,
-            job_id=job.id,
             request=document,
         )
-        store.insert(row, job)
-        executor.submit(job.id)
-        return row
     try:
         summary = await run_in_threadpool(fit_dataset_model, context, model_id, document, None)
-        row = ResourceRow(
-            id=model_id,
-            kind="model",
-            created_at=utc_now(),
-            status="ready",
-            parent_id=dataset.id,
-            job_id=None,
-            request=document,
-            summary=summary,
+        return catalog.create_ready(
+            store, "model", model_id, parent_id=dataset.id, request=document, summary=summary
         )
-        store.insert(row)
     except BaseException:
         shutil.rmtree(resource_dir(settings.data_dir, "model", model_id), ignore_errors=True)
         raise
-    return row

@@ -11,12 +11,13 @@ from starlette.requests import Request
 
 from core.errors import SpecError
 from core.spec import LogSpec, format_validation_error
+from service import catalog
 from service.artifacts import SOURCE, resource_dir
 from service.atomic import atomic_path
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
 from service.settings import Settings
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import ResourceRow, Store, new_id
 from service.tasks import ingest_dataset
 from service.upload import Upload, receive_upload
 from service.worker import WorkerContext
@@ -74,39 +75,20 @@ async def accept_dataset(
             "spec": spec.model_dump(mode="json", exclude_unset=True),
             "size_bytes": upload.size,
         }
-        if upload.size > settings.inline_bytes:
-            job = JobRow(
-                id=new_id("job"),
-                kind="ingest",
-                target_id=dataset_id,
-                created_at=utc_now(),
-                status="queued",
+        if upload.size <= settings.inline_bytes:
+            summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
+            return catalog.create_ready(
+                store, "dataset", dataset_id, parent_id=None, request=document, summary=summary
             )
-            row = ResourceRow(
-                id=dataset_id,
-                kind="dataset",
-                created_at=utc_now(),
-                status="processing",
-                parent_id=None,
-                job_id=job.id,
-                request=document,
-            )
-            store.insert(row, job)
-            executor.submit(job.id)
-            return row
-        summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
-        row = ResourceRow(
-            id=dataset_id,
-            kind="dataset",
-            created_at=utc_now(),
-            status="ready",
-            parent_id=None,
-            job_id=None,
-            request=document,
-            summary=summary,
-        )
-        store.insert(row)
-        return row
     except BaseException:
         shutil.rmtree(directory, ignore_errors=True)
         raise
+    return catalog.create_with_job(
+        store,
+        executor,
+        "dataset",
+        dataset_id,
+        job_kind="ingest",
+        parent_id=None,
+        request=document,
+    )

@@ -21,7 +21,7 @@ from service.schemas import (
     PolicyTable,
     PolicyTableRow,
 )
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import ResourceRow, Store, new_id
 from service.tasks import load_grid, load_report, load_report_bytes
 
 __all__ = ["accept_policy", "policy_actions", "policy_csv", "policy_json", "report_bytes"]
@@ -39,26 +39,15 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
             f"{log.state!r}), got {len(start.states[0])}"
         )
         raise SpecError(msg)
-    policy_id = new_id("policy")
-    job = JobRow(
-        id=new_id("job"),
-        kind="solve",
-        target_id=policy_id,
-        created_at=utc_now(),
-        status="queued",
-    )
-    row = ResourceRow(
-        id=policy_id,
-        kind="policy",
-        created_at=utc_now(),
-        status="processing",
+    return catalog.create_with_job(
+        store,
+        executor,
+        "policy",
+        new_id("policy"),
+        job_kind="solve",
         parent_id=model.id,
-        job_id=job.id,
         request={"model_id": model.id, "solve": solve.model_dump(mode="json")},
     )
-    store.insert(row, job)
-    executor.submit(job.id)
-    return row
 
 
 # Reports and grids never change once written and ids are never reused, so parsed copies can

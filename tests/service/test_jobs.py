@@ -212,3 +212,25 @@ def test_a_bad_log_parsed_as_a_job_fails_with_the_readers_problem(tmp_path: Path
         assert (failed["status"], failed["error"]) == ("failed", job["error"])
         body = problem(client.post("/v1/models", json={"dataset_id": ds["id"], "grid": GRID}), 409)
         assert body["detail"].startswith(f"dataset {ds['id']!r} failed (")
+
+
+def test_a_job_the_executor_refuses_fails_instead_of_waiting_forever(
+    held: tuple[TestClient, HeldExecutor], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    client, executor = held
+    model_id = _model(client)
+
+    def refuse(job_id: str) -> None:
+        raise RuntimeError("pool is gone")
+
+    monkeypatch.setattr(executor, "submit", refuse)
+    with TestClient(client.app, raise_server_exceptions=False) as quiet:
+        response = quiet.post("/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": 1.0})
+        body = problem(response, 500)
+        assert body["detail"] == (
+            "an unexpected error occurred; it has been logged, please report it"
+        )
+        (policy,) = quiet.get("/v1/policies").json()["data"]
+        assert policy["status"] == "failed"
+        job = quiet.get(f"/v1/jobs/{policy['job_id']}").json()
+        assert (job["status"], job["error"]["status"]) == ("failed", 500)
