@@ -57,7 +57,9 @@ class Assembler:
         self._carry_episode = -1
         self._carry_step = 0
         self._last_dropped = False
-        self._seen: set[object] = set()
+        self._ids: dict[object, int] = {}
+        self._names: list[object] = []
+        self._seen: set[int] = set()
         self._state_cols = table.state_columns(spec.state)
         self._next_cols = table.next_state_columns(spec.state)
 
@@ -91,24 +93,37 @@ class Assembler:
         # The carried row was already numbered; emit it without renumbering.
         return self._emit(carry, np.zeros(1, dtype=bool), last=True, renumber=False)
 
+    def _global_ids(self, batch: StepBatch) -> NDArray[np.int64]:
+        """Episode codes of the batch mapped to ids that are stable across batches."""
+        if batch.episode is None:
+            return np.zeros(len(batch.rows), dtype=np.int64)
+        lookup = np.empty(len(batch.episode_values) + 1, dtype=np.int64)
+        lookup[-1] = -1
+        for i, value in enumerate(batch.episode_values):
+            if value not in self._ids:
+                self._ids[value] = len(self._names)
+                self._names.append(value)
+            lookup[i] = self._ids[value]
+        ids: NDArray[np.int64] = lookup[batch.episode]
+        return ids
+
     def _select(self, batch: StepBatch, kept: NDArray[np.intp]) -> dict[str, NDArray[np.generic]]:
+        n = len(batch.rows)
         cols: dict[str, NDArray[np.generic]] = {
-            "rows": batch.rows[kept],
-            "episode": (
-                batch.episode[kept] if batch.episode is not None else np.zeros(kept.size, object)
-            ),
-            "time": batch.time[kept],
-            "state": batch.state[kept],
-            "action": batch.action[kept],
-            "reward": batch.reward[kept],
-            "next_state": (
-                batch.next_state[kept] if batch.next_state is not None else np.empty((kept.size, 0))
-            ),
-            "terminated": batch.terminated[kept],
-            "truncated": batch.truncated[kept],
-            "final": batch.final[kept],
+            "rows": batch.rows,
+            "episode": self._global_ids(batch),
+            "time": batch.time,
+            "state": batch.state,
+            "action": batch.action,
+            "reward": batch.reward,
+            "next_state": batch.next_state if batch.next_state is not None else np.empty((n, 0)),
+            "terminated": batch.terminated,
+            "truncated": batch.truncated,
+            "final": batch.final,
         }
-        return cols
+        if kept.size == n:
+            return cols
+        return {k: v[kept] for k, v in cols.items()}
 
     def _emit(
         self,
@@ -125,23 +140,23 @@ class Assembler:
             episode = np.array([self._carry_episode], dtype=np.int64)
             step = np.array([self._carry_step], dtype=np.int64)
             start = np.ones(1, dtype=bool)
-        final = cols["final"].astype(bool)
-        terminated = cols["terminated"].astype(bool)
-        truncated = cols["truncated"].astype(bool)
-        state = cols["state"].astype(np.float64)
+        final = cols["final"].astype(bool, copy=False)
+        terminated = cols["terminated"].astype(bool, copy=False)
+        truncated = cols["truncated"].astype(bool, copy=False)
+        state = cols["state"].astype(np.float64, copy=False)
         seg_end = np.ones(n, dtype=bool)
         seg_end[:-1] = start[1:]
         has_next = np.zeros(n, dtype=bool)
         if self._spec.layout == "timeseries":
             has_next[:-1] = ~final[:-1] & ~start[1:] & ~after_drop[1:]
             next_state = np.full_like(state, np.nan)
-            next_state[:-1][has_next[:-1]] = state[1:][has_next[:-1]]
+            next_state[:-1] = np.where(has_next[:-1, None], state[1:], np.nan)
         else:
-            next_state = cols["next_state"].astype(np.float64)
+            next_state = cols["next_state"].astype(np.float64, copy=False)
             has_next = np.asarray(~np.isnan(next_state).any(axis=1), dtype=bool)
         if not last:
             # The last row waits for the next batch (its successor and episode end are unknown).
-            self._carry = {k: v[-1:] for k, v in cols.items()}
+            self._carry = {k: v[-1:].copy() for k, v in cols.items()}
             self._carry_episode = int(episode[-1])
             self._carry_step = int(step[-1])
             keep = slice(0, n - 1)
@@ -151,10 +166,10 @@ class Assembler:
         frame = self._frame(
             episode[keep],
             step[keep],
-            cols["time"][keep].astype(np.float64),
+            cols["time"][keep].astype(np.float64, copy=False),
             state[keep],
-            cols["action"][keep].astype(np.float64),
-            cols["reward"][keep].astype(np.float64),
+            cols["action"][keep].astype(np.float64, copy=False),
+            cols["reward"][keep].astype(np.float64, copy=False),
             next_state[keep],
             terminated[keep],
             truncated_out[keep],
@@ -169,13 +184,15 @@ class Assembler:
         n = len(cols["rows"])
         carried = self._carry is not None
         keys = cols["episode"]
-        time = cols["time"].astype(np.float64)
-        final = cols["final"].astype(bool)
-        flagged = (cols["terminated"].astype(bool) | cols["truncated"].astype(bool)) & ~final
+        time = cols["time"].astype(np.float64, copy=False)
+        final = cols["final"].astype(bool, copy=False)
+        flagged = (
+            cols["terminated"].astype(bool, copy=False) | cols["truncated"].astype(bool, copy=False)
+        ) & ~final
         start = np.zeros(n, dtype=bool)
         key_change = np.zeros(n, dtype=bool)
         if n > 1:
-            key_change[1:] = np.asarray(keys[1:] != keys[:-1], dtype=bool)
+            key_change[1:] = keys[1:] != keys[:-1]
             attach = final[1:] & ~key_change[1:] if self._spec.layout == "timeseries" else False
             start[1:] = key_change[1:] | final[:-1] | (flagged[:-1] & ~attach)
             if self._spec.episode_gap is not None:
@@ -200,8 +217,9 @@ class Assembler:
         if self._spec.episode is None:
             return
         for i in at:
-            key = cols["episode"][i]
-            if key in self._seen:
+            gid = int(cols["episode"][i])
+            key = self._names[gid]
+            if gid in self._seen:
                 row = int(cols["rows"][i])
                 where = self._locator.where(row, self._spec.episode)
                 expected = "a new episode identifier (the rows of an episode must be contiguous)"
@@ -217,7 +235,7 @@ class Assembler:
                     expected=expected,
                     found=repr(key),
                 )
-            self._seen.add(key)
+            self._seen.add(gid)
 
     def _check_time(
         self,
@@ -257,16 +275,16 @@ class Assembler:
         truncated: NDArray[np.bool_],
     ) -> pd.DataFrame:
         data: dict[str, NDArray[np.generic]] = {
-            table.EPISODE: episode.astype(np.int64),
-            table.STEP: step.astype(np.int64),
+            table.EPISODE: episode.astype(np.int64, copy=False),
+            table.STEP: step.astype(np.int64, copy=False),
             table.TIME: time,
         }
         data.update({c: state[:, j] for j, c in enumerate(self._state_cols)})
         data[table.ACTION] = action
         data[table.REWARD] = reward
         data.update({c: next_state[:, j] for j, c in enumerate(self._next_cols)})
-        data[table.TERMINATED] = terminated.astype(bool)
-        data[table.TRUNCATED] = truncated.astype(bool)
+        data[table.TERMINATED] = terminated.astype(bool, copy=False)
+        data[table.TRUNCATED] = truncated.astype(bool, copy=False)
         return pd.DataFrame(data, copy=False)
 
     def _count(

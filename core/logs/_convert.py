@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 from numpy.typing import NDArray
@@ -94,7 +95,9 @@ class StepBatch:
     Attributes:
         rows: Shape ``(n,)``; row or message numbers (1-based).
         keep: Shape ``(n,)``; False for rows dropped as invalid.
-        episode: Shape ``(n,)``; raw episode identifiers (object), or ``None`` without a key.
+        episode: Shape ``(n,)``; episode codes into ``episode_values`` (-1: missing), or
+            ``None`` without an episode key.
+        episode_values: The distinct episode identifiers of the batch, as logged.
         time: Shape ``(n,)``; seconds, NaN without a time.
         state: Shape ``(n, d)``.
         action: Shape ``(n,)``; NaN on final-observation rows.
@@ -107,7 +110,8 @@ class StepBatch:
 
     rows: NDArray[np.int64]
     keep: NDArray[np.bool_]
-    episode: NDArray[np.object_] | None
+    episode: NDArray[np.int64] | None
+    episode_values: list[Any]
     time: NDArray[np.float64]
     state: NDArray[np.float64]
     action: NDArray[np.float64]
@@ -193,12 +197,14 @@ def _to_float_fast(
             missing = cast.is_null().to_numpy(zero_copy_only=False)
             out = cast.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
         else:
-            if any(v is None or isinstance(v, str | _NotAligned) for v in col):
-                return None
+            # numpy turns None into NaN and parses numeric strings; objects and empty strings
+            # raise, which sends the batch to the slow path.
             out = np.array(col, dtype=np.float64)
             if out.shape != (len(col),):
                 return None
             missing = np.zeros(len(col), dtype=bool)
+            for i in np.flatnonzero(np.isnan(out)):
+                missing[i] = col[i] is None
     except (pa.ArrowInvalid, TypeError, ValueError):
         return None
     codes = np.zeros(out.shape, dtype=np.int8)
@@ -242,24 +248,41 @@ def to_flag(col: RawColumn) -> tuple[NDArray[np.bool_], NDArray[np.int8]]:
         index = index.astype(np.float64)
         codes = np.where(np.isnan(index), INVALID_FLAG, OK).astype(np.int8)
         return index >= len(_FALSE), codes
-    pairs = [_flag_of(v) for v in _as_list(col)]
+    values = _as_list(col)
+    fast = np.array(values) if values else np.zeros(0, dtype=bool)
+    if fast.dtype == np.bool_ and fast.shape == (len(values),):
+        return fast, np.zeros(len(values), dtype=np.int8)
+    pairs = [_flag_of(v) for v in values]
     out = np.fromiter((p[0] for p in pairs), dtype=bool, count=len(pairs))
     codes = np.fromiter((p[1] for p in pairs), dtype=np.int8, count=len(pairs))
     return out, codes
 
 
-def to_key(col: RawColumn) -> tuple[NDArray[np.object_], NDArray[np.int8]]:
-    """Episode identifiers as they are (object array), with problem codes."""
-    values = _as_list(col)
-    out = np.empty(len(values), dtype=object)
-    out[:] = values
-    codes = np.zeros(len(values), dtype=np.int8)
+def to_key(col: RawColumn) -> tuple[NDArray[np.int64], list[Any], NDArray[np.int8]]:
+    """Episode identifiers as codes into a list of distinct values, with problem codes.
+
+    Returns:
+        ``(codes, values, problems)``: ``codes`` has shape ``(n,)`` with -1 where the value is
+        missing, ``values[code]`` is the identifier as logged.
+    """
+    if isinstance(col, pa.Array):
+        encoded = col if pa.types.is_dictionary(col.type) else pc.dictionary_encode(col)
+        codes = encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int64)
+        values: list[Any] = encoded.dictionary.to_pylist()
+    else:
+        raw = np.empty(len(col), dtype=object)
+        raw[:] = list(col)
+        factor, uniques = pd.factorize(raw)
+        codes = np.asarray(factor, dtype=np.int64)
+        values = list(uniques)
+    by_value = np.zeros(len(values) + 1, dtype=np.int8)  # the last entry serves code -1
+    by_value[-1] = MISSING
     for i, v in enumerate(values):
-        if v is None or v == "":
-            codes[i] = MISSING
-        elif v is NOT_ALIGNED:
-            codes[i] = UNALIGNED
-    return out, codes
+        if v is NOT_ALIGNED:
+            by_value[i] = UNALIGNED
+        elif v == "":
+            by_value[i] = MISSING
+    return codes, values, by_value[codes]
 
 
 # --------------------------------------------------------------------------------------------
@@ -331,8 +354,9 @@ def convert_batch(raw: RawBatch, spec: LogSpec, locator: Locator, stats: LogStat
         time = np.full(n, np.nan)
 
     episode = None
+    episode_values: list[Any] = []
     if spec.episode is not None:
-        episode, codes = to_key(raw.columns[spec.episode])
+        episode, episode_values, codes = to_key(raw.columns[spec.episode])
         problems.append((spec.episode, codes))
 
     keep = _apply_policy(raw, spec, locator, stats, problems)
@@ -340,6 +364,7 @@ def convert_batch(raw: RawBatch, spec: LogSpec, locator: Locator, stats: LogStat
         rows=raw.rows,
         keep=keep,
         episode=episode,
+        episode_values=episode_values,
         time=time,
         state=state,
         action=np.where(final, np.nan, action),

@@ -27,7 +27,7 @@ __all__ = ["CsvSource"]
 
 # pyarrow parses one block at a time; a block must hold at least one whole line.
 _MIN_BLOCK = 1 << 20
-_MAX_BLOCK = 16 << 20
+_MAX_BLOCK = 2 << 20
 
 
 class CsvSource:
@@ -48,6 +48,7 @@ class CsvSource:
         self._chunk_rows = chunk_rows
         self._stats = stats
         self._file: IO[bytes] | None = None
+        self._numeric: set[str] = set()
         try:
             self._file = open(path, "rb")  # noqa: SIM115  (closed by close())
         except OSError as err:
@@ -100,39 +101,76 @@ class CsvSource:
         if missing:
             msg = f"Cannot read {self.path}: columns {missing!r} not found; the file has {names!r}"
             raise LogReadError(msg, file=self.path, missing=missing, found=names)
-        file.seek(0)
+        self._numeric = set(self._numeric_keys())
+        next_row = 1
+        typed = True
+        while True:
+            try:
+                for part in self._record_batches(keys, typed=typed, skip=next_row - 1):
+                    rows = np.arange(next_row, next_row + part.num_rows, dtype=np.int64)
+                    next_row += part.num_rows
+                    self._stats.rows_read += part.num_rows
+                    yield RawBatch(columns={k: part.column(k) for k in keys}, rows=rows)
+                return
+            except pa.ArrowInvalid as err:
+                if typed and "conversion error" in str(err):
+                    # Some value in the block after row next_row - 1 is not a plain number:
+                    # read the rest as text so the conversion step can say which and where.
+                    typed = False
+                    continue
+                msg = f"Cannot read {self.path}: malformed CSV after data row {next_row - 1}: {err}"
+                raise LogReadError(msg, file=self.path, row=next_row) from None
+
+    def _numeric_keys(self) -> list[str]:
+        spec = self._spec
+        keys = [*spec.state, *(spec.next_state or []), spec.reward]
+        if spec.action_labels is None:
+            keys.append(spec.action)
+        if spec.time is not None:
+            keys.append(spec.time)
+        return keys
+
+    def _record_batches(
+        self, keys: list[str], *, typed: bool, skip: int
+    ) -> Iterator[pa.RecordBatch]:
+        """Record batches of at most ``chunk_rows`` rows, after skipping ``skip`` data rows.
+
+        Typed mode parses the numeric keys as float64 directly (fast); text mode reads every
+        key as a string. Episode identifiers are dictionary-encoded in both.
+        """
+        spec = self._spec
         block = min(max(self._chunk_rows * 64, _MIN_BLOCK), _MAX_BLOCK)
         read_options = pacsv.ReadOptions(
             block_size=block,
-            column_names=None if self._spec.header else self._spec.columns,
+            column_names=None if spec.header else spec.columns,
+            skip_rows=0 if spec.header else skip,
+            skip_rows_after_names=skip if spec.header else 0,
         )
-        parse_options = pacsv.ParseOptions(delimiter=self._spec.delimiter)
+        types = {k: pa.string() for k in keys}
+        if typed:
+            types.update({k: pa.float64() for k in keys if k in self._numeric})
+        if spec.episode is not None:
+            types[spec.episode] = pa.dictionary(pa.int32(), pa.string())
         convert_options = pacsv.ConvertOptions(
             include_columns=keys,
-            column_types={k: pa.string() for k in keys},
+            column_types=types,
             strings_can_be_null=True,
             quoted_strings_can_be_null=True,
             null_values=[""],
+            decimal_point=spec.decimal,
         )
-        next_row = 1
-        try:
+        # pyarrow reads its own handle: through a Python file object every block read would
+        # hold the GIL (measured: about 3x slower on a 10^7-row file).
+        with pa.OSFile(self.path, "rb") as handle:
             reader = pacsv.open_csv(
-                file,
+                handle,
                 read_options=read_options,
-                parse_options=parse_options,
+                parse_options=pacsv.ParseOptions(delimiter=spec.delimiter),
                 convert_options=convert_options,
             )
             for record_batch in reader:
                 for start in range(0, record_batch.num_rows, self._chunk_rows):
-                    part = record_batch.slice(start, self._chunk_rows)
-                    rows = np.arange(next_row, next_row + part.num_rows, dtype=np.int64)
-                    next_row += part.num_rows
-                    self._stats.rows_read += part.num_rows
-                    columns = {k: part.column(k) for k in keys}
-                    yield RawBatch(columns=columns, rows=rows)
-        except pa.ArrowInvalid as err:
-            msg = f"Cannot read {self.path}: malformed CSV after data row {next_row - 1}: {err}"
-            raise LogReadError(msg, file=self.path, row=next_row) from None
+                    yield record_batch.slice(start, self._chunk_rows)
 
     def _column_names(self, file: IO[bytes]) -> list[str]:
         if not self._spec.header:
