@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
@@ -30,7 +31,7 @@ from core.solvers._prepared import DENSE_SOLVE_MAX_STATES, Operator, Prepared
 __all__ = ["FULL_EVALUATION_MAX_STATES", "Values", "diagonal_values", "full_values"]
 
 # The full-matrix evaluation holds three dense S×S float64 arrays (I − γP_π, its inverse W
-# and W² / LAPACK workspace) plus one 128 MB row block of G: at S = 8000 that is
+# and W·diag(√D) / W²) plus one 128 MB row block of P·W: at S = 8000 that is
 # 3 · 512 MB + 128 MB ≈ 1.7 GB, inside the ~2 GB budget. Beyond it only the diagonal
 # evaluation is available.
 FULL_EVALUATION_MAX_STATES = 8000
@@ -99,7 +100,7 @@ def full_values(
         v = np.asarray(np.linalg.solve(a_mat, r_pi), dtype=np.float64)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
-    w = np.asarray(np.linalg.inv(a_mat), dtype=np.float64)
+    w = np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
     v = w @ r_pi
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     # The Dirichlet variance c·(Σp d² − (Σp d)²) is ≥ 0 exactly; rounding can make it a
@@ -111,20 +112,6 @@ def full_values(
     var_v = (w**2) @ d
     start_var = 0.0 if start is None else float(d @ (w.T @ start) ** 2)
     return Values(q, np.maximum(var_q, 0.0), v, var_v, start_var, residual)
-
-
-def _g_blocks(prep: Prepared) -> list[tuple[int, int]]:
-    """Row ranges of G whose blocks stay within ``_G_BLOCK_BYTES``."""
-    n = prep.n_states * prep.n_actions
-    step = max(1, _G_BLOCK_BYTES // (8 * max(prep.n_states, 1)))
-    return [(lo, min(lo + step, n)) for lo in range(0, n, step)]
-
-
-def _g_block(
-    op: Operator, w_ext: NDArray[np.float64], low: NDArray[np.float64], lo: int, hi: int
-) -> NDArray[np.float64]:
-    """Rows ``lo:hi`` of ``P W`` (sparse rows times W plus the rank-one part)."""
-    return np.asarray(op.sparse[lo:hi] @ w_ext) + np.outer(op.row_weight[lo:hi], low)
 
 
 def _own_g(prep: Prepared, w: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
@@ -145,15 +132,25 @@ def _own_g(prep: Prepared, w: NDArray[np.float64], gamma: float) -> NDArray[np.f
 def _g2_times(
     prep: Prepared, w: NDArray[np.float64], gamma: float, d: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """``Σ_s G[i, s]² d_s`` for every row i, building G in row blocks."""
+    """``Σ_s G[i, s]² d_s`` for every row i, without forming G.
+
+    With row i of P split as ``s_i + w_i c`` (sparse part, rank-one part) and
+    ``Y = W diag(√d)``, the sum is ``γ² ‖(s_i + w_i c) Y‖²
+    = γ² (‖s_i Y‖² + 2 w_i (s_i Y)·(c Y) + w_i² ‖c Y‖²)``: O(nnz·S + S²) work beyond W,
+    and only the rows with stored entries are multiplied, in blocks of ``_G_BLOCK_BYTES``.
+    """
     op = prep.P
-    w_ext = np.vstack([w, np.zeros((1, prep.n_states))])
-    low = op.col_support @ w_ext
-    out = np.empty(prep.n_states * prep.n_actions)
-    for lo, hi in _g_blocks(prep):
-        block = _g_block(op, w_ext, low, lo, hi)
-        out[lo:hi] = (block**2) @ d
-    return np.asarray(gamma**2 * out)
+    y = w * np.sqrt(d)[None, :]
+    z = op.col_support[: prep.n_states] @ y
+    norm2 = np.zeros(op.n_rows)
+    cross = np.zeros(op.n_rows)
+    rows, sub = prep.sparse_rows
+    step = max(1, _G_BLOCK_BYTES // (8 * max(prep.n_states, 1)))
+    for lo in range(0, rows.size, step):
+        block = np.asarray(sub[lo : lo + step] @ y) if rows.size > step else np.asarray(sub @ y)
+        norm2[rows[lo : lo + step]] = np.einsum("ij,ij->i", block, block)
+        cross[rows[lo : lo + step]] = block @ z
+    return np.asarray(gamma**2 * (norm2 + 2.0 * op.row_weight * cross + op.row_weight**2 * (z @ z)))
 
 
 def _solve_policy_system(

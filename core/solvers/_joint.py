@@ -235,54 +235,62 @@ def run_joint(
         return _harmonic(driver, tol, first_qu)
     # Two starts (see the module docstring): the tie start of Algorithm 1 (every state on
     # its lowest allowed action) and the greedy policy on Algorithm 1's first backup.
-    starts = [greedy(np.zeros(allowed.shape), allowed)]
-    myopic = greedy(first_qu, allowed)
-    if not np.array_equal(myopic, starts[0]):
-        starts.append(myopic)
-    runs = []
+    runs: list[_Run] = []
     try:
-        for idx in starts:
-            runs.append(_policy_iteration(driver, tol, idx))
+        runs.append(_policy_iteration(driver, tol, greedy(np.zeros(allowed.shape), allowed)))
+        myopic = greedy(first_qu, allowed)
+        # Policy iteration is deterministic: from a policy the first run visited it would
+        # only retrace that run.
+        if not any(np.array_equal(myopic, idx) for idx in runs[0].visited):
+            runs.append(_policy_iteration(driver, tol, myopic))
     except _BudgetExhausted:
         return driver.best_outcome(Status.MAX_ITERATIONS)
-    fixed = [run for run in runs if run[2] == Status.CONVERGED]
+    fixed = [run for run in runs if run.status == Status.CONVERGED]
     if fixed:
         # Several self-consistent policies (ξ < 0, NOTES item 4): keep the best start value
         # d0ᵀ Σ_a π Q_u; on equal values the earlier start (the tie start) wins.
         best = fixed[0]
         for run in fixed[1:]:
-            if run[3] > best[3] + TIE_RTOL * max(1.0, abs(best[3])):
+            if run.performance > best.performance + TIE_RTOL * max(1.0, abs(best.performance)):
                 best = run
-        return driver.outcome(best[0], best[1], Status.CONVERGED)
+        return driver.outcome(best.pi, best.values, Status.CONVERGED)
     if schedule == "deterministic":
         return driver.best_outcome(Status.OSCILLATING)
-    return _mix(driver, tol, runs[0][4])
+    return _mix(driver, tol, runs[0].cycle)
 
 
-def _policy_iteration(
-    driver: _Driver, tol: float, idx: NDArray[np.int64]
-) -> tuple[NDArray[np.float64], Values, Status, float, list[NDArray[np.int64]]]:
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """One policy-iteration run: last π, its values, status, start value, cycle, visits."""
+
+    pi: NDArray[np.float64]
+    values: Values
+    status: Status
+    performance: float
+    cycle: list[NDArray[np.int64]]
+    visited: list[NDArray[np.int64]]
+
+
+def _policy_iteration(driver: _Driver, tol: float, idx: NDArray[np.int64]) -> _Run:
     """Eq. 16 from the deterministic policy ``idx``, every policy evaluated exactly.
 
     Stops when the evaluated policy is its own greedy policy (ties to the lowest index) and
-    the residual is within ``tol``; a greedy policy seen before is an oscillation.
-
-    Returns:
-        The last π, its values, the status, its start value ``d0ᵀ Σ_a π Q_u`` and, for an
-        oscillation, the policies of the cycle.
+    the residual is within ``tol``; a greedy policy seen before is an oscillation, and the
+    policies from its first visit on form the cycle.
     """
     n_actions = driver.shape[1]
     seen: list[NDArray[np.int64]] = []
     while True:
         pi = _one_hot(idx, n_actions)
         values, qu, residual = driver.evaluate(pi)
+        seen.append(idx)
         new = greedy(qu, driver.allowed)
         if residual <= tol and np.array_equal(new, idx):
-            return pi, values, Status.CONVERGED, driver.performance(pi, qu), []
-        seen.append(idx)
+            performance = driver.performance(pi, qu)
+            return _Run(pi, values, Status.CONVERGED, performance, [], seen)
         for k, old in enumerate(seen):
             if np.array_equal(old, new):
-                return pi, values, Status.OSCILLATING, -np.inf, seen[k:]
+                return _Run(pi, values, Status.OSCILLATING, -np.inf, seen[k:], seen)
         idx = new
 
 

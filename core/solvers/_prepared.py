@@ -26,6 +26,11 @@ __all__ = ["DENSE_SOLVE_MAX_STATES", "Prepared", "prepare"]
 # scipy operator; beyond it the diagonal method works on sparse matrices only.
 DENSE_SOLVE_MAX_STATES = 1500
 
+# Up to this many stored entries a matrix-vector product is one numpy gather + bincount,
+# which avoids scipy's per-call overhead (~10 µs) that dominates tiny problems (RiverSwim
+# solved in an online loop); beyond it scipy's CSR kernel is faster.
+_BINCOUNT_MAX_NNZ = 20_000
+
 
 @dataclass(frozen=True, eq=False)
 class Operator:
@@ -51,8 +56,19 @@ class Operator:
         """``M @ x`` for ``x`` of shape ``(S+1,)`` or ``(S+1, k)``."""
         low_rank = self.col_support @ x
         if x.ndim == 1:
-            return np.asarray(self.sparse @ x) + self.row_weight * low_rank
+            if self.data.size <= _BINCOUNT_MAX_NNZ:
+                sparse = np.bincount(
+                    self.entry_row, weights=self.data * x[self.col], minlength=self.n_rows
+                )
+            else:
+                sparse = self.sparse @ x
+            return np.asarray(sparse + self.row_weight * low_rank)
         return np.asarray(self.sparse @ x) + np.outer(self.row_weight, low_rank)
+
+    @property
+    def n_rows(self) -> int:
+        """Number of rows ``S*A``."""
+        return int(self.row_weight.size)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +84,8 @@ class Prepared:
         P2: The squared-probability operator (DUIPI's ``Σ p² x``).
         PR: The ``p * R`` operator.
         P2R: The ``p² * R`` operator.
+        sparse_rows: The rows of P's sparse part with an entry in a non-terminal column, and
+            that part restricted to them and to the S non-terminal columns (CSR).
     """
 
     estimate: Estimate
@@ -78,6 +96,7 @@ class Prepared:
     P2: Operator
     PR: Operator
     P2R: Operator
+    sparse_rows: tuple[NDArray[np.int64], sp.csr_array]
 
     def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""
@@ -131,10 +150,12 @@ class Prepared:
 
 
 def _operator(op: SparseRankOne) -> Operator:
-    csr = sp.csr_array(op.sparse)
-    csr.sum_duplicates()
-    n_rows = csr.shape[0]
-    entry_row = np.repeat(np.arange(n_rows, dtype=np.int64), np.diff(csr.indptr))
+    csr = op.sparse
+    if not (isinstance(csr, sp.csr_array) and csr.has_canonical_format):
+        csr = sp.csr_array(csr)
+        csr.sum_duplicates()
+    indptr = np.asarray(csr.indptr, dtype=np.int64)
+    entry_row = np.repeat(np.arange(indptr.size - 1, dtype=np.int64), indptr[1:] - indptr[:-1])
     return Operator(
         data=np.asarray(csr.data, dtype=np.float64),
         col=np.asarray(csr.indices, dtype=np.int64),
@@ -148,13 +169,22 @@ def _operator(op: SparseRankOne) -> Operator:
 def prepare(estimate: Estimate) -> Prepared:
     """Derive the per-solve structures of ``estimate`` (O(nnz + S·A))."""
     n_actions = estimate.n_actions
+    p_op = _operator(estimate.P)
     return Prepared(
         estimate=estimate,
         n_states=estimate.n_states,
         n_actions=n_actions,
         state_of_row=np.arange(estimate.n_pairs, dtype=np.int64) // n_actions,
-        P=_operator(estimate.P),
+        P=p_op,
         P2=_operator(estimate.P2),
         PR=_operator(estimate.PR),
         P2R=_operator(estimate.P2R),
+        sparse_rows=_sparse_rows(p_op, estimate.n_states),
     )
+
+
+def _sparse_rows(op: Operator, n_states: int) -> tuple[NDArray[np.int64], sp.csr_array]:
+    keep = op.col < n_states
+    rows, local = np.unique(op.entry_row[keep], return_inverse=True)
+    sub = sp.csr_array((op.data[keep], (local.ravel(), op.col[keep])), shape=(rows.size, n_states))
+    return rows.astype(np.int64), sub
