@@ -768,12 +768,34 @@ class SolveSpec(_Spec):
 class PipelineSpec(_Spec):
     """A whole run: read the log, discretise it, estimate the model and solve it."""
 
-    log: LogSpec = Field(description="How to read the log.")
-    grid: GridSpec = Field(description="How to discretise the state (and action).")
-    estimator: EstimatorSpec = Field(
-        default_factory=EstimatorSpec, description="How to estimate P and R with uncertainty."
+    log: LogSpec = Field(
+        description="How to read the log.",
+        examples=[
+            {
+                "format": "csv",
+                "layout": "transitions",
+                "state": ["s"],
+                "next_state": ["s_next"],
+                "action": "a",
+                "reward": "r",
+            }
+        ],
     )
-    solve: SolveSpec = Field(description="What to solve.")
+    grid: GridSpec = Field(
+        description="How to discretise the state (and action).",
+        examples=[{"dims": [{"name": "s", "kind": "discrete"}]}],
+    )
+    estimator: EstimatorSpec = Field(
+        default_factory=EstimatorSpec,
+        description="How to estimate P and R with uncertainty.",
+        examples=[
+            {"transitions": {"kind": "dirichlet", "alpha": 1.0}, "rewards": {"kind": "mean"}}
+        ],
+    )
+    solve: SolveSpec = Field(
+        description="What to solve.",
+        examples=[{"xi": 1.0, "gamma": 0.975, "method": "full", "policy": "stochastic"}],
+    )
 
     @model_validator(mode="after")
     def _check_grid_matches_log(self) -> Self:
