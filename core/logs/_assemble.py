@@ -251,15 +251,16 @@ class Assembler:
         i = int(np.argmax(back)) + 1
         row = int(cols["rows"][i])
         where = self._locator.where(row, self._time_key)
-        expected = f"a time ≥ {time[i - 1]!r} (time must not go backwards within an episode)"
-        msg = f"Cannot read {self._locator.path}: {where}: expected {expected}, found {time[i]!r}"
+        before, found = float(time[i - 1]), float(time[i])
+        expected = f"a time ≥ {before!r} (time must not go backwards within an episode)"
+        msg = f"Cannot read {self._locator.path}: {where}: expected {expected}, found {found!r}"
         raise LogReadError(
             msg,
             file=self._locator.path,
             row=row,
             column=self._time_key,
             expected=expected,
-            found=repr(time[i]),
+            found=repr(found),
         )
 
     def _frame(

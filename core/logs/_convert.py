@@ -191,7 +191,7 @@ def _to_float_fast(
 ) -> tuple[NDArray[np.float64], NDArray[np.int8]] | None:
     try:
         if isinstance(col, pa.Array):
-            if decimal != ".":
+            if decimal != "." and pa.types.is_string(col.type):
                 col = pc.replace_substring(col, decimal, ".")
             cast = pc.cast(col, pa.float64())
             missing = cast.is_null().to_numpy(zero_copy_only=False)

@@ -118,7 +118,10 @@ class CsvSource:
                     # read the rest as text so the conversion step can say which and where.
                     typed = False
                     continue
-                msg = f"Cannot read {self.path}: malformed CSV after data row {next_row - 1}: {err}"
+                # pyarrow parses a block at a time: the bad line is somewhere after the rows
+                # already delivered, and its text is in pyarrow's message.
+                after = f" after data row {next_row - 1}" if next_row > 1 else ""
+                msg = f"Cannot read {self.path}: malformed CSV{after}: {err}"
                 raise LogReadError(msg, file=self.path, row=next_row) from None
 
     def _numeric_keys(self) -> list[str]:

@@ -105,7 +105,7 @@ def test_an_unindexed_mcap_file_reads_the_same(tmp_path):
 
 
 def test_mcap_stats_count_every_topic(tmp_path):
-    messages = builders.step_messages() + [("/other", 5, {"z": 1}), ("/other", 6, {"z": 2})]
+    messages = [*builders.step_messages(), ("/other", 5, {"z": 1}), ("/other", 6, {"z": 2})]
     messages.sort(key=lambda m: m[1])
     path = builders.write_json_mcap(tmp_path / "two.mcap", messages)
     stats = LogStats()

@@ -1,0 +1,233 @@
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from core.errors import LogReadError
+from core.logs import LogReader, LogStats, inspect_log, preview_log, read_log
+from core.spec import LogSpec
+
+nan = math.nan
+SPEC = dict(state=["s", "u"], action="a", reward="r", episode="run", terminated="done")
+
+
+def write(tmp_path, frame, name="log.csv", **to_csv):
+    path = tmp_path / name
+    frame.to_csv(path, index=False, **to_csv)
+    return path
+
+
+def good(n=6):
+    return pd.DataFrame(
+        {
+            "run": ["A"] * (n // 2) + ["B"] * (n - n // 2),
+            "s": np.arange(n, dtype=float),
+            "u": np.arange(n, dtype=float) / 10,
+            "a": [0, 1] * (n // 2) + [0] * (n % 2),
+            "r": np.linspace(-1, 1, n),
+            "done": ["false"] * n,
+            "extra": "x",
+        }
+    )
+
+
+def read(path, **spec):
+    return pd.concat(list(read_log(path, LogSpec(format="csv", **spec))), ignore_index=True)
+
+
+def test_delimiter_decimal_and_headerless_files_are_read(tmp_path):
+    frame = good()
+    plain = read(write(tmp_path, frame), **SPEC)
+    path = write(tmp_path, frame, "semi.csv", sep=";", decimal=",", header=False)
+    other = read(
+        path, delimiter=";", decimal=",", header=False, columns=list(frame.columns), **SPEC
+    )
+    pd.testing.assert_frame_equal(other, plain)
+    assert plain["s.u"].tolist()[:3] == [0.0, 0.1, 0.2]
+    assert plain["reward"].tolist() == pytest.approx(np.linspace(-1, 1, 6).tolist())
+
+
+def test_text_actions_are_mapped_to_the_index_of_their_label(tmp_path):
+    frame = good()
+    frame["a"] = ["open", "hold", "close", "hold", "open", "close"]
+    out = read(write(tmp_path, frame), action_labels=["close", "hold", "open"], **SPEC)
+    assert out["action"].tolist() == [2.0, 1.0, 0.0, 1.0, 2.0, 0.0]
+
+
+def test_flags_accept_true_false_and_one_zero(tmp_path):
+    frame = good()
+    frame["done"] = ["0", "False", "TRUE", "", "1", "no"]
+    out = read(write(tmp_path, frame), **SPEC)
+    assert out["terminated"].tolist() == [False, False, True, False, True, False]
+
+
+def _bad(column, row, value):
+    def change(frame):
+        frame[column] = frame[column].astype(object)
+        frame.loc[row - 1, column] = value
+
+    return change
+
+
+BAD = [
+    (_bad("s", 3, "abc"), "row 3, column 's': expected a number, found 'abc'"),
+    (_bad("u", 2, "nan"), "row 2, column 'u': expected a finite number, found nan"),
+    (_bad("r", 4, "-inf"), "row 4, column 'r': expected a finite number, found -inf"),
+    (_bad("s", 5, ""), "row 5, column 's': expected a number, found an empty value"),
+    (
+        _bad("a", 2, ""),
+        "row 2, column 'a': expected a number (set action_labels for text "
+        "actions), found an empty value",
+    ),
+    (
+        _bad("a", 6, "up"),
+        "row 6, column 'a': expected a number (set action_labels for text actions), found 'up'",
+    ),
+    (_bad("r", 1, "1_000"), "row 1, column 'r': expected a number, found '1_000'"),
+    (_bad("done", 3, "maybe"), "row 3, column 'done': expected true/false or 1/0, found 'maybe'"),
+    (
+        _bad("run", 1, ""),
+        "row 1, column 'run': expected an episode identifier, found an empty value",
+    ),
+]
+
+
+@pytest.mark.parametrize(("change", "message"), BAD)
+def test_bad_values_are_rejected_naming_file_row_column_and_value(tmp_path, change, message):
+    frame = good()
+    change(frame)
+    path = write(tmp_path, frame)
+    msg = f"Cannot read {path}: {message}"
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$") as info:
+        list(read_log(path, LogSpec(format="csv", **SPEC), chunk_rows=2))
+    assert info.value.fields["file"] == str(path)
+
+
+def test_a_bad_value_deep_in_a_large_file_names_its_row(tmp_path):
+    frame = good(300_000)
+    frame["s"] = frame["s"].astype(object)
+    frame.loc[250_000, "s"] = "1.5.2"
+    path = write(tmp_path, frame)
+    msg = f"Cannot read {path}: row 250001, column 's': expected a number, found '1.5.2'"
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        list(read_log(path, LogSpec(format="csv", **SPEC), chunk_rows=100_000))
+
+
+def test_an_unknown_action_label_is_rejected(tmp_path):
+    frame = good()
+    frame["a"] = ["open", "hold", "shut", "hold", "open", "hold"]
+    path = write(tmp_path, frame)
+    msg = (
+        f"Cannot read {path}: row 3, column 'a': expected one of the action labels "
+        "['hold', 'open'], found 'shut'"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, action_labels=["hold", "open"], **SPEC)
+
+
+def test_invalid_drop_removes_bad_rows_and_counts_them_by_reason(tmp_path):
+    frame = good(8).astype(object)
+    frame.loc[1, "s"] = "abc"
+    frame.loc[2, "u"] = "inf"
+    frame.loc[4, "s"] = ""
+    frame.loc[5, "a"] = "up"
+    path = write(tmp_path, frame)
+    stats = LogStats()
+    spec = LogSpec(format="csv", invalid="drop", **SPEC)
+    out = pd.concat(list(read_log(path, spec, stats=stats, chunk_rows=3)), ignore_index=True)
+    assert out["s.s"].tolist() == [0.0, 3.0, 6.0, 7.0]
+    assert stats.dropped == {
+        "non-numeric value": 2,
+        "NaN or infinite value": 1,
+        "missing value": 1,
+    }
+    assert stats.dropped_rows == 4
+    assert stats.rows == 4
+    assert stats.rows_read == 8
+
+
+def test_missing_columns_are_listed_with_the_columns_that_exist(tmp_path):
+    path = write(tmp_path, good().drop(columns=["u", "r"]))
+    msg = (
+        f"Cannot read {path}: columns ['u', 'r'] not found; the file has "
+        "['run', 's', 'a', 'done', 'extra']"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$") as info:
+        read(path, **SPEC)
+    assert info.value.fields["missing"] == ["u", "r"]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("", "the file is empty (expected a header line)"),
+        ("run,s,u,a,r,done\n", "the log has no data rows"),
+        (
+            "run,s,u,a,r,done\nA,x,0,0,0,0\nA,y,0,0,0,0\n",
+            "no valid rows; all 2 rows were dropped (2 non-numeric value)",
+        ),
+        (
+            "run,s,u,a,r,done\nA,1,0,0,0,0\nA,1,0,0,0,0,7\n",
+            "malformed CSV: CSV parse error: Expected 6 columns, got 7: A,1,0,0,0,0,7",
+        ),
+    ],
+)
+def test_empty_and_malformed_files_are_errors(tmp_path, content, message):
+    path = tmp_path / "log.csv"
+    path.write_text(content)
+    msg = f"Cannot read {path}: {message}"
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, invalid="drop", **SPEC)
+
+
+def test_a_missing_file_is_an_error(tmp_path):
+    path = tmp_path / "nope.csv"
+    msg = f"Cannot read {path}: No such file or directory"
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, **SPEC)
+
+
+def test_the_file_is_closed_when_reading_stops_early(tmp_path):
+    path = write(tmp_path, good(10))
+    with LogReader(path, LogSpec(format="csv", **SPEC), chunk_rows=2) as reader:
+        chunks = reader.chunks()
+        first = next(chunks)
+        assert not reader.closed
+    assert len(first) == 1
+    assert reader.closed
+    with pytest.raises(RuntimeError, match=f"^{re.escape(f'the reader of {path} is closed')}$"):
+        next(reader.chunks())
+
+
+def test_a_reader_can_be_iterated_once(tmp_path):
+    path = write(tmp_path, good())
+    with LogReader(path, LogSpec(format="csv", **SPEC)) as reader:
+        list(reader.chunks())
+        msg = f"the reader of {path} can only be iterated once"
+        with pytest.raises(RuntimeError, match=f"^{re.escape(msg)}$"):
+            list(reader.chunks())
+
+
+def test_chunk_rows_must_be_positive(tmp_path):
+    path = write(tmp_path, good())
+    with pytest.raises(ValueError, match=r"^chunk_rows must be ≥ 1, got 0$"):
+        LogReader(path, LogSpec(format="csv", **SPEC), chunk_rows=0)
+    with pytest.raises(ValueError, match=r"^n must be ≥ 1, got 0$"):
+        preview_log(path, LogSpec(format="csv", **SPEC), n=0)
+
+
+def test_preview_gives_the_first_rows_and_inspect_the_statistics(tmp_path):
+    frame = good(3000)
+    path = write(tmp_path, frame)
+    spec = LogSpec(format="csv", **SPEC)
+    whole = read(path, **SPEC)
+    preview = preview_log(path, spec, n=5)
+    pd.testing.assert_frame_equal(preview, whole.head(5))
+    stats = inspect_log(path, spec)
+    assert (stats.rows, stats.episodes, stats.transitions, stats.truncated) == (3000, 2, 2998, 2)
+    assert stats.columns == list(frame.columns)
+    assert math.isnan(stats.time_min)
+    assert stats.to_dict()["time_min"] is None
+    assert stats.to_dict()["dropped_rows"] == 0
