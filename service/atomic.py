@@ -78,8 +78,8 @@ def write_bytes(path: Path, data: bytes) -> None:
 
 
 def write_json(path: Path, value: Any) -> None:
-    """Write ``value`` as UTF-8 JSON (sorted keys, NaN rejected) to ``path`` atomically."""
-    text = json.dumps(value, sort_keys=True, allow_nan=False, indent=1)
+    """Write ``value`` as compact UTF-8 JSON (sorted keys, NaN rejected) to ``path`` atomically."""
+    text = json.dumps(value, sort_keys=True, allow_nan=False, separators=(",", ":"))
     write_bytes(path, text.encode())
 
 

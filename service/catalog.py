@@ -9,7 +9,7 @@ from typing import Any
 from service.artifacts import resource_dir
 from service.errors import Conflict, NotFound, problem_from_exception
 from service.executor import JobExecutor
-from service.store import TERMINAL, JobRow, Kind, ResourceRow, Store, new_id, utc_now
+from service.store import TERMINAL, JobKind, JobRow, Kind, ResourceRow, Store, new_id, utc_now
 
 __all__ = ["create_ready", "create_with_job", "delete_resource", "require", "require_ready"]
 
@@ -46,7 +46,7 @@ def create_with_job(
     kind: Kind,
     resource_id: str,
     *,
-    job_kind: str,
+    job_kind: JobKind,
     parent_id: str | None,
     request: dict[str, Any],
 ) -> ResourceRow:

@@ -24,7 +24,7 @@ def job_public(row: JobRow) -> JobPublic:
     """The API view of a job row."""
     return JobPublic(
         id=row.id,
-        kind=row.kind,  # type: ignore[arg-type]
+        kind=row.kind,
         target_id=row.target_id,
         status=row.status,
         progress=row.progress,

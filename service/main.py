@@ -18,6 +18,7 @@ from service.artifacts import remove_orphans
 from service.auth import require_api_key
 from service.errors import install_handlers, problem
 from service.executor import make_executor
+from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
 from service.routes import datasets, health, jobs, models, policies
 from service.schemas import problem_response
@@ -82,6 +83,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.metrics = Metrics(store)
     app.state.context = context
     install_handlers(app)
+    app.add_middleware(BodyLimitMiddleware)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
     app.include_router(health.router)
     secured = [Depends(require_api_key)]

@@ -25,6 +25,7 @@ from typing import Any, Literal
 __all__ = [
     "SCHEMA_VERSION",
     "TERMINAL",
+    "JobKind",
     "JobRow",
     "JobStatus",
     "Kind",
@@ -40,6 +41,7 @@ SCHEMA_VERSION = 1
 Kind = Literal["dataset", "model", "policy"]
 ResourceStatus = Literal["processing", "ready", "failed"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+JobKind = Literal["ingest", "fit", "solve"]
 TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
 _PREFIX: dict[str, str] = {"dataset": "ds", "model": "md", "policy": "po", "job": "jb"}
@@ -134,7 +136,7 @@ class JobRow:
     """
 
     id: str
-    kind: str
+    kind: JobKind
     target_id: str
     created_at: str
     status: JobStatus

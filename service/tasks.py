@@ -28,10 +28,11 @@ from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
-from service.store import Store
+from service.store import Kind, Store
 from service.worker import ProgressReporter, WorkerContext
 
 __all__ = [
+    "TARGET_KIND",
     "fit_dataset_model",
     "ingest_dataset",
     "load_grid",
@@ -247,6 +248,8 @@ def load_report(data_dir: Path, policy_id: str) -> Report:
 
 
 _TASKS = {"ingest": ingest_dataset, "fit": fit_dataset_model, "solve": solve_policy}
+TARGET_KIND: dict[str, Kind] = {"ingest": "dataset", "fit": "model", "solve": "policy"}
+"""The kind of resource each kind of job produces."""
 
 
 def run_task(
@@ -257,12 +260,8 @@ def run_task(
     Raises:
         LookupError: The target resource no longer exists (deleted while queued).
     """
-    store = Store(context.db_path)
-    row = next(
-        (r for r in (store.get(k, target_id) for k in ("dataset", "model", "policy")) if r),
-        None,
-    )
+    row = Store(context.db_path).get(TARGET_KIND[kind], target_id)
     if row is None:
-        msg = f"resource {target_id!r} was deleted before its job ran"
+        msg = f"{TARGET_KIND[kind]} {target_id!r} was deleted before its job ran"
         raise LookupError(msg)
     return _TASKS[kind](context, target_id, row.request, reporter)

@@ -8,11 +8,13 @@ directory, so it works the same in a local process pool or on a remote engine.
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from service.artifacts import resource_dir
 from service.errors import problem, problem_from_exception
 from service.store import Store
 
@@ -98,7 +100,7 @@ def run_job(context: WorkerContext, job_id: str) -> None:
     executor's future fails only if the worker itself dies.
     """
     # Imported here so that importing the executor does not import the numerics.
-    from service.tasks import run_task
+    from service.tasks import TARGET_KIND, run_task
 
     store = Store(context.db_path)
     job = store.get_job(job_id)
@@ -120,3 +122,7 @@ def run_job(context: WorkerContext, job_id: str) -> None:
         store.complete_job(job_id, "failed", error=body)
     else:
         store.complete_job(job_id, "succeeded", summary=summary)
+        kind = TARGET_KIND[job.kind]
+        if store.get(kind, job.target_id) is None:
+            # Deleted while the job ran: the artifacts just written belong to nothing.
+            shutil.rmtree(resource_dir(context.data_dir, kind, job.target_id), ignore_errors=True)

@@ -18,6 +18,7 @@ from tests.service.conftest import (
     make_settings,
     problem,
     upload,
+    wait_job,
 )
 
 UNKNOWN = "ds_0123456789abcdef"
@@ -32,6 +33,16 @@ def model_id(client: TestClient) -> str:
     assert md.status_code == 201, md.text
     model_id: str = md.json()["id"]
     return model_id
+
+
+@pytest.fixture(scope="module")
+def policy_id(client: TestClient, model_id: str) -> str:
+    accepted = client.post(
+        "/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": 0.0}
+    ).json()
+    assert wait_job(client, accepted["job_id"])["status"] == "succeeded"
+    policy_id: str = accepted["id"]
+    return policy_id
 
 
 @pytest.mark.parametrize(
@@ -248,6 +259,7 @@ def test_a_policy_of_an_unknown_model_is_404(client: TestClient) -> None:
             {"states": [[1.0], [1.0, 2.0]]},
             "each state must have 1 values (one per state key ['x']), got lengths [1, 2]",
         ),
+        ('{"state": [Infinity]}', "state[0]: must be a finite number, got inf"),
         (
             {"state": [1.0], "xi": 3.0},
             "the report has no solution for ξ = 3.0; it has [0.0]",
@@ -255,15 +267,14 @@ def test_a_policy_of_an_unknown_model_is_404(client: TestClient) -> None:
     ],
 )
 def test_bad_act_requests_are_422(
-    client: TestClient, model_id: str, payload: dict[str, Any], detail: str
+    client: TestClient, policy_id: str, payload: dict[str, Any] | str, detail: str
 ) -> None:
-    from tests.service.conftest import wait_job
-
-    accepted = client.post(
-        "/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": 0.0}
-    ).json()
-    assert wait_job(client, accepted["job_id"])["status"] == "succeeded"
-    body = problem(client.post(f"/v1/policies/{accepted['id']}/act", json=payload), 422)
+    path = f"/v1/policies/{policy_id}/act"
+    if isinstance(payload, str):
+        response = client.post(path, content=payload, headers={"content-type": "application/json"})
+    else:
+        response = client.post(path, json=payload)
+    body = problem(response, 422)
     assert body["detail"] == detail
 
 
@@ -279,3 +290,24 @@ def test_a_problem_never_overwrites_its_standard_members() -> None:
         "instance": "/i",
         "extra": 1,
     }
+
+
+@pytest.mark.parametrize("declare_length", [True, False])
+def test_an_oversize_json_body_is_413(client: TestClient, declare_length: bool) -> None:
+    from service.limits import JSON_BODY_LIMIT
+
+    payload = b'{"state": [' + b"1.0, " * (JSON_BODY_LIMIT // 5) + b"1.0]}"
+
+    def chunks() -> Any:
+        for i in range(0, len(payload), 1 << 20):
+            yield payload[i : i + (1 << 20)]
+
+    content: Any = payload if declare_length else chunks()
+    response = client.post(
+        "/v1/policies/po_x/act", content=content, headers={"content-type": "application/json"}
+    )
+    body = problem(response, 413)
+    assert body["detail"] == (
+        f"the request body is larger than {JSON_BODY_LIMIT} bytes; send fewer states per "
+        "request (log files go to POST /v1/datasets, which has its own limit)"
+    )

@@ -234,3 +234,24 @@ def test_a_job_the_executor_refuses_fails_instead_of_waiting_forever(
         assert policy["status"] == "failed"
         job = quiet.get(f"/v1/jobs/{policy['job_id']}").json()
         assert (job["status"], job["error"]["status"]) == ("failed", 500)
+
+
+def test_artifacts_of_a_policy_deleted_while_it_was_solved_are_removed(
+    held: tuple[TestClient, HeldExecutor], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import service.tasks as tasks
+
+    client, executor = held
+    accepted = _policy(client, _model(client))
+    solve = tasks._TASKS["solve"]
+
+    def solve_then_delete(*args: Any) -> dict[str, Any]:
+        summary = solve(*args)
+        executor.store.delete([accepted["id"]])
+        return summary
+
+    monkeypatch.setitem(tasks._TASKS, "solve", solve_then_delete)
+    executor.release()
+    assert client.get(f"/v1/jobs/{accepted['job_id']}").json()["status"] == "succeeded"
+    assert not (executor.context.data_dir / "policies" / accepted["id"]).exists()
+    problem(client.get(f"/v1/policies/{accepted['id']}"), 404)
