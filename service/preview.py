@@ -13,12 +13,11 @@ from service.schemas import Preview
 __all__ = ["preview_table"]
 
 
-def _cell(value: object) -> float | int | bool | None:
+def _cell(value: float | int | bool | None) -> float | int | bool | None:
+    # The canonical table holds only ints, floats and bools; JSON has no NaN.
     if isinstance(value, float) and not math.isfinite(value):
         return None
-    if value is None or isinstance(value, bool | int | float):
-        return value
-    return float(value)  # type: ignore[arg-type]
+    return value
 
 
 def preview_table(data_dir: Path, dataset_id: str, rows: int) -> Preview:
@@ -26,10 +25,10 @@ def preview_table(data_dir: Path, dataset_id: str, rows: int) -> Preview:
 
     Reads only as many row groups as needed, never the whole table.
     """
-    parquet = pq.ParquetFile(resource_dir(data_dir, "dataset", dataset_id) / TABLE)
-    total = parquet.metadata.num_rows
-    columns = parquet.schema_arrow.names
-    batch = next(parquet.iter_batches(batch_size=rows), None)
+    with pq.ParquetFile(resource_dir(data_dir, "dataset", dataset_id) / TABLE) as parquet:
+        total = parquet.metadata.num_rows
+        columns = parquet.schema_arrow.names
+        batch = next(parquet.iter_batches(batch_size=rows), None)
     records = [] if batch is None else batch.to_pylist()
     shown = [[_cell(record[c]) for c in columns] for record in records]
     return Preview(columns=columns, rows=shown, count=len(shown), total_rows=total)

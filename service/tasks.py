@@ -27,6 +27,7 @@ from core.report import Report
 from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
+from service.errors import NotFound
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
 from service.store import Kind, Store
 from service.worker import ProgressReporter, WorkerContext
@@ -36,6 +37,7 @@ __all__ = [
     "fit_dataset_model",
     "ingest_dataset",
     "load_grid",
+    "load_report",
     "load_report_bytes",
     "run_task",
     "solve_policy",
@@ -46,9 +48,9 @@ Progress = Callable[..., None] | None
 
 def _parquet_source(path: Path, chunk_rows: int) -> Callable[[], Iterator[pd.DataFrame]]:
     def source() -> Iterator[pd.DataFrame]:
-        parquet = pq.ParquetFile(path)
-        for batch in parquet.iter_batches(batch_size=chunk_rows):
-            yield batch.to_pandas()
+        with pq.ParquetFile(path) as parquet:
+            for batch in parquet.iter_batches(batch_size=chunk_rows):
+                yield batch.to_pandas()
 
     return source
 
@@ -258,10 +260,10 @@ def run_task(
     """Run the task of a job: look the target's request up and dispatch on ``kind``.
 
     Raises:
-        LookupError: The target resource no longer exists (deleted while queued).
+        NotFound: The target resource no longer exists (deleted while queued).
     """
     row = Store(context.db_path).get(TARGET_KIND[kind], target_id)
     if row is None:
         msg = f"{TARGET_KIND[kind]} {target_id!r} was deleted before its job ran"
-        raise LookupError(msg)
+        raise NotFound(msg)
     return _TASKS[kind](context, target_id, row.request, reporter)

@@ -99,7 +99,7 @@ def run_job(context: WorkerContext, job_id: str) -> None:
     :class:`core.errors.CoreError` with its own status and message), never re-raised: the
     executor's future fails only if the worker itself dies.
     """
-    # Imported here so that importing the executor does not import the numerics.
+    # Imported here: service.tasks imports this module (WorkerContext, ProgressReporter).
     from service.tasks import TARGET_KIND, run_task
 
     store = Store(context.db_path)
