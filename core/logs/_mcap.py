@@ -281,7 +281,7 @@ class McapSource:
                 decoder = factory.decoder_for(channel.message_encoding, schema)
                 if decoder is not None:
                     return decoder
-        except (McapError, ValueError, TypeError) as err:
+        except (McapError, ValueError, TypeError, DecodeError) as err:
             msg = (
                 f"Cannot read {self.path}: the schema of topic {channel.topic!r} cannot be "
                 f"used: {err}"

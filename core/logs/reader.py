@@ -113,7 +113,25 @@ class LogReader:
             yield frame
         if self.stats.rows == 0:
             raise _empty(self.stats)
+        self.stats.warnings.extend(_warnings(self._spec, self.stats))
         self.stats.complete = True
+
+
+def _warnings(spec: LogSpec, stats: LogStats) -> list[str]:
+    """Things about the data that are not errors but change what the counts mean."""
+    out = []
+    if stats.dropped:
+        reasons = ", ".join(f"{n} {r}" for r, n in sorted(stats.dropped.items()))
+        out.append(f"{stats.dropped_rows} of {stats.rows_read} rows were dropped ({reasons})")
+    ends = (spec.episode, spec.terminated, spec.truncated, spec.episode_gap)
+    if spec.layout == "timeseries" and all(e is None for e in ends):
+        out.append(
+            "no episode key, terminated/truncated flags or episode_gap: the log is read as one "
+            "episode"
+        )
+    if stats.transitions == 0:
+        out.append("no row carries a transition (an action and a known or terminal successor)")
+    return out
 
 
 def _empty(stats: LogStats) -> LogReadError:

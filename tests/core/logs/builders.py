@@ -69,8 +69,10 @@ def write_json_mcap(
     compression: CompressionType = CompressionType.ZSTD,
     chunk_size: int = 1024 * 1024,
     index: bool = True,
+    flush_after: Iterable[int] = (),
 ) -> Path:
-    """``messages``: (topic, log time in ns, JSON object)."""
+    """``messages``: (topic, log time in ns, JSON object); a new chunk after ``flush_after``."""
+    flush_after = set(flush_after)
     from mcap.writer import IndexType
 
     with open(path, "wb") as f:
@@ -89,7 +91,7 @@ def write_json_mcap(
             name="Step", encoding="jsonschema", data=json.dumps({"type": "object"}).encode()
         )
         channels: dict[str, int] = {}
-        for topic, log_time, obj in messages:
+        for i, (topic, log_time, obj) in enumerate(messages):
             if topic not in channels:
                 channels[topic] = writer.register_channel(
                     topic=topic, message_encoding="json", schema_id=schema_id
@@ -100,6 +102,8 @@ def write_json_mcap(
                 publish_time=log_time,
                 data=json.dumps(_json_ready(obj)).encode(),
             )
+            if i in flush_after:
+                writer.flush()
         writer.finish()
     return path
 

@@ -143,6 +143,9 @@ def test_invalid_drop_removes_bad_rows_and_counts_them_by_reason(tmp_path):
         "NaN or infinite value": 1,
         "missing value": 1,
     }
+    assert stats.warnings == [
+        "4 of 8 rows were dropped (1 NaN or infinite value, 1 missing value, 2 non-numeric value)"
+    ]
     assert stats.dropped_rows == 4
     assert stats.rows == 4
     assert stats.rows_read == 8

@@ -142,6 +142,25 @@ def test_a_missing_successor_of_a_non_terminal_transition_is_an_error(tmp_path):
         list(read_log(path, spec))
 
 
+def test_a_log_without_episode_boundaries_is_one_episode_with_a_warning(tmp_path):
+    frame = pd.DataFrame({"s": [0, 1, 2], "a": 0, "r": 0.0})
+    stats = LogStats()
+    out = read(tmp_path, frame, stats=stats, state=["s"], action="a", reward="r")
+    assert out["episode"].tolist() == [0, 0, 0]
+    assert stats.warnings == [
+        "no episode key, terminated/truncated flags or episode_gap: the log is read as one episode"
+    ]
+
+
+def test_a_log_without_transitions_says_so(tmp_path):
+    frame = pd.DataFrame({"run": ["A", "B"], "s": [0, 1], "a": 0, "r": 0.0})
+    stats = LogStats()
+    read(tmp_path, frame, stats=stats, state=["s"], action="a", reward="r", episode="run")
+    assert stats.warnings == [
+        "no row carries a transition (an action and a known or terminal successor)"
+    ]
+
+
 def test_a_final_observation_ends_its_episode(tmp_path):
     frame = pd.DataFrame(
         {"run": ["A"] * 4, "s": [0, 1, 2, 3], "a": [0, nan, 1, 1], "r": [0, nan, 0, 0]}
