@@ -186,11 +186,6 @@ class Grid:
         object.__setattr__(self, "_strides", strides)
 
     @property
-    def strides(self) -> NDArray[np.int64]:
-        """Shape ``(d,)``: cell id = per-dimension bin indices ``@ strides`` (row-major)."""
-        return self._strides
-
-    @property
     def names(self) -> list[str]:
         """The state dimensions' names."""
         return [d.name for d in self.dims]
@@ -217,14 +212,23 @@ class Grid:
             states: Shape ``(n, d)`` with ``d = len(dims)``, finite.
 
         Returns:
-            ``(index (n, d), clipped (n, d))``.
+            ``(index (n, d), clipped (n, d))``, column-major (one dimension is contiguous).
         """
         x = self._check_states(states)
-        idx = np.empty(x.shape, dtype=np.int64)
-        clipped = np.empty(x.shape, dtype=bool)
+        idx = np.empty(x.shape, dtype=np.int64, order="F")
+        clipped = np.empty(x.shape, dtype=bool, order="F")
         for k, dim in enumerate(self.dims):
             idx[:, k], clipped[:, k] = dim.locate(x[:, k])
         return idx, clipped
+
+    def ravel(self, index: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Cell ids, shape ``(n,)``, of per-dimension bin indices ``index`` of shape ``(n, d)``."""
+        # A sum of scaled columns: numpy's integer matmul has no BLAS and is several times
+        # slower than d vectorised multiply-adds.
+        cells = index[:, 0] * self._strides[0]
+        for k in range(1, len(self.dims)):
+            cells += index[:, k] * self._strides[k]
+        return np.asarray(cells, dtype=np.int64)
 
     def locate(self, states: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         """Cell id of each state (row-major) and whether any of its values was clipped.
@@ -236,8 +240,7 @@ class Grid:
             ``(cell (n,), clipped (n,))``.
         """
         idx, clipped = self.locate_dims(states)
-        cells: NDArray[np.int64] = idx @ self._strides
-        return cells, np.asarray(clipped.any(axis=1), dtype=bool)
+        return self.ravel(idx), np.asarray(clipped.any(axis=1), dtype=bool)
 
     def cell_index(self, cell: int) -> tuple[int, ...]:
         """The per-dimension bin indices of cell id ``cell``."""

@@ -231,9 +231,9 @@ def _add_chunk(
     nexts = chunk[ns_cols].to_numpy(dtype=np.float64)
 
     cell, clipped_dims = grid.locate_dims(chunk[s_cols].to_numpy(dtype=np.float64))
-    state = cell @ grid.strides
-    acc.clipped += clipped_dims.sum(axis=0)
-    acc.clipped_rows += int(clipped_dims.any(axis=1).sum())
+    state = grid.ravel(cell)
+    acc.clipped += np.count_nonzero(clipped_dims, axis=0)
+    acc.clipped_rows += int(np.count_nonzero(clipped_dims.any(axis=1)))
     acc.rows += len(chunk)
     if episode.size:
         acc.seen = max(acc.seen, int(episode.max()))
