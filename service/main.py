@@ -30,8 +30,10 @@ __all__ = ["INTERRUPTED", "create_app"]
 
 logger = logging.getLogger("sigmaq.service")
 
+# 503: the work was lost to the server going away, not to anything in the request; the same
+# request succeeds when resubmitted.
 INTERRUPTED = problem(
-    500,
+    503,
     "job-interrupted",
     "Job interrupted",
     "interrupted by a restart; resubmit the request to run it again",

@@ -101,20 +101,36 @@ def test_a_spec_that_is_not_json_is_422(client: TestClient) -> None:
     )
 
 
-def test_a_log_missing_a_column_is_422_without_server_paths(
+def test_a_log_missing_a_column_is_422_with_its_fields_and_no_server_path(
     client: TestClient, data_dir: Path
 ) -> None:
-    spec = dict(LOG_SPEC, reward="profit")
-    body = problem(upload(client, chain_log(), spec), 422)
+    body = problem(upload(client, chain_log(), dict(LOG_SPEC, reward="profit")), 422)
     assert body["title"] == "Unreadable log"
+    assert body["detail"] == (
+        "Cannot read the uploaded log: columns ['profit'] not found; the file has "
+        "['episode', 't', 'x', 'a', 'r']"
+    )
+    assert (body["file"], body["missing"]) == ("the uploaded log", ["profit"])
     assert str(data_dir) not in json.dumps(body)
-    assert "the uploaded log" in body["detail"]
 
 
-def test_a_malformed_file_is_422(client: TestClient) -> None:
-    body = problem(upload(client, b"episode,t,x,a,r\n0,0,zero,1,1\n"), 422)
-    assert body["title"] == "Unreadable log"
-    assert "zero" in body["detail"]
+@pytest.mark.parametrize(
+    ("content", "detail", "fields"),
+    [
+        (
+            b"episode,t,x,a,r\n0,0,zero,1,1\n",
+            "Cannot read the uploaded log: row 1, column 'x': expected a number, found 'zero'",
+            {"row": 1, "column": "x", "expected": "a number", "found": "'zero'"},
+        ),
+        (b"", "Cannot read the uploaded log: the file is empty (expected a header line)", {}),
+    ],
+)
+def test_a_malformed_file_is_422(
+    client: TestClient, content: bytes, detail: str, fields: dict[str, Any]
+) -> None:
+    body = problem(upload(client, content), 422)
+    assert body["detail"] == detail
+    assert {k: body[k] for k in fields} == fields
 
 
 @pytest.mark.parametrize(

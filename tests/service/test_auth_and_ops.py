@@ -43,16 +43,28 @@ def test_a_valid_key_in_either_header_is_accepted(
 
 
 @pytest.mark.parametrize(
-    "headers", [{"Authorization": "Bearer wrong"}, {"X-API-Key": "wrong"}, {"X-API-Key": ""}]
+    ("headers", "detail"),
+    [
+        (
+            {"Authorization": "Bearer wrong"},
+            "the API key is not valid; check SIGMAQ_API_KEYS on the server",
+        ),
+        ({"X-API-Key": "wrong"}, "the API key is not valid; check SIGMAQ_API_KEYS on the server"),
+        (
+            {"Authorization": f"Basic {KEY}"},
+            "this endpoint needs an API key: send 'Authorization: Bearer <key>' or 'X-API-Key'",
+        ),
+        (
+            {"X-API-Key": ""},
+            "this endpoint needs an API key: send 'Authorization: Bearer <key>' or 'X-API-Key'",
+        ),
+    ],
 )
-def test_a_wrong_key_is_401(secured: TestClient, headers: dict[str, str]) -> None:
+def test_a_wrong_or_empty_key_is_401(
+    secured: TestClient, headers: dict[str, str], detail: str
+) -> None:
     body = problem(secured.get("/v1/jobs", headers=headers), 401)
-    assert body["detail"] in (
-        "the API key is not valid; check SIGMAQ_API_KEYS on the server",
-        "this endpoint needs an API key: send 'Authorization: Bearer <key>' or 'X-API-Key'",
-    )
-    if headers != {"X-API-Key": ""}:
-        assert body["detail"] == "the API key is not valid; check SIGMAQ_API_KEYS on the server"
+    assert body["detail"] == detail
 
 
 def test_without_configured_keys_no_key_is_needed(client: TestClient) -> None:
