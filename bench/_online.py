@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -39,6 +40,13 @@ from numpy.typing import NDArray
 
 from core import TransitionCounts
 from core.simulators import RiverSwim, Simulator, Trap
+
+# Solver tolerance relative to the value scale R_max / (1 − γ): the solvers' tol is absolute
+# (reward units), and RiverSwim's values are ~10⁵ while Trap's are ~10.
+RELATIVE_TOL = 1e-6
+# Reward model of the uncertainty agents, in units of R_max (see UncertaintyAgent).
+_REWARD_NOISE = 1e-5
+_REWARD_PRIOR_SD = 1.0
 
 DOMAINS: dict[str, type[RiverSwim] | type[Trap]] = {"riverswim": RiverSwim, "trap": Trap}
 
@@ -164,13 +172,31 @@ class MBIEEB(_OptimisticAgent):
 class UncertaintyAgent:
     """Full-matrix UP, DUIPI or DUIPI-QM with a Dirichlet prior, re-solved every step.
 
-    Rewards are modelled by their sample mean (:class:`core.estimators.MeanRewards`): both
-    domains have deterministic rewards, so all the uncertainty that drives exploration is the
-    transitions'. Before the first observation there is nothing to fit and the agent takes
+    Rewards: the paper does not say how §8.2 modelled them. Both domains' rewards are
+    deterministic, so an observed (s, a, s') has a known reward: a normal model
+    (:class:`core.estimators.NormalRewards`) with a tiny noise, 1e-5 R_max. An unobserved one
+    has the prior N(0, R_max²): the same knowledge of the reward scale that R-Max and MBIE-EB
+    are given, here as uncertainty rather than as a bonus (it shrinks an observed mean by a
+    relative 1e-10). The prior is what makes exploration possible at all: with transition
+    uncertainty alone, an untried action can at best promise the values the agent has already
+    seen. Two alternatives fail on RiverSwim (measured): a prior of sd 1e-3 R_max (rewards
+    0 until observed) leaves σQ too small for any of the three methods to leave state 0, and
+    :class:`core.estimators.MeanRewards` gives an unobserved transition the mean of all
+    observed rewards (empirical Bayes), so after the first reward of 5 every Q is
+    5 / (1 − γ) = 100 with σQ = 0.
+
+    Before the first observation there is nothing to fit and the agent takes
     action 0. Every action is allowed in every state (``allowed``): the solver's default
     allows only the pairs the data supports, which for an explorer would forbid ever trying an
     untried action in a visited state. The evaluation reported with each solve is the
     method's own (full for full-matrix UP, diagonal otherwise), as the agent only acts on π.
+
+    ``max_iter`` caps the solver's outer iterations (None: the solver's default). The benches
+    cap DUIPI-QM's sweeps: started from Q = σQ = 0 at every step (the solver has no warm
+    start), it often enters a limit cycle in which the greedy action flips every sweep and
+    the sweep residual never falls (seen on RiverSwim from step ~10 on), so an uncapped solve
+    runs to the solver's default budget (seconds per step). The capped solve's greedy
+    action is used; such solves are counted as unconverged.
     """
 
     def __init__(
@@ -182,18 +208,24 @@ class UncertaintyAgent:
         alpha: float,
         xi: float,
         gamma: float,
+        r_max: float,
         tol: float = 1e-6,
+        max_iter: int | None = None,
     ) -> None:
-        from core.estimators import DirichletTransitions, MeanRewards
+        from core.estimators import DirichletTransitions, NormalRewards
 
         self.counts = _DenseCounts(n_states, n_actions)
         self.method, self.xi, self.gamma, self.tol = method, xi, gamma, tol
+        self.max_iter = max_iter
         self.transitions = DirichletTransitions(alpha)
-        self.rewards = MeanRewards()
+        self.rewards = NormalRewards(
+            noise_sd=_REWARD_NOISE * r_max, prior_mean=0.0, prior_sd=_REWARD_PRIOR_SD * r_max
+        )
         self.greedy = np.zeros(n_states, dtype=np.int64)
         self.allowed = np.ones((n_states, n_actions), dtype=bool)
         self.report = "full" if method == "full" else "diagonal"
         self.n_not_converged = 0
+        self.statuses: Counter[str] = Counter()
 
     def act(self, state: int) -> int:
         return int(self.greedy[state])
@@ -211,10 +243,12 @@ class UncertaintyAgent:
             method=self.method,
             policy="deterministic",
             tol=self.tol,
+            max_iter=self.max_iter,
             allowed=self.allowed,
             report_evaluation=self.report,
         )
         self.n_not_converged += not result.converged
+        self.statuses[result.message.split(":")[0]] += 1
         self.greedy = np.asarray(result.policy).argmax(axis=1)
 
 
@@ -234,7 +268,15 @@ class AgentSpec:
         if self.kind == "mbie-eb":
             return MBIEEB(s, a, beta=self.params["beta"], r_max=r_max, gamma=gamma)
         return UncertaintyAgent(
-            s, a, method=self.kind, alpha=self.params["alpha"], xi=self.params["xi"], gamma=gamma
+            s,
+            a,
+            method=self.kind,
+            alpha=self.params["alpha"],
+            xi=self.params["xi"],
+            gamma=gamma,
+            r_max=r_max,
+            tol=RELATIVE_TOL * r_max / (1 - gamma),
+            max_iter=int(self.params["max_iter"]) if "max_iter" in self.params else None,
         )
 
 
@@ -243,6 +285,7 @@ class TrialResult:
     total_reward: float
     seconds: float
     not_converged: int  # solves that reported converged=False (uncertainty agents only)
+    statuses: dict[str, int]  # solver status (first words of its message) -> solves
 
 
 def run_trial(
@@ -263,7 +306,12 @@ def run_trial(
         total += reward
         state = sim.reset(rng) if terminated else nxt
     seconds = time.perf_counter() - t0
-    return TrialResult(total, seconds, int(getattr(agent, "n_not_converged", 0)))
+    return TrialResult(
+        total,
+        seconds,
+        int(getattr(agent, "n_not_converged", 0)),
+        dict(getattr(agent, "statuses", {})),
+    )
 
 
 def run_trials(

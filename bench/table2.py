@@ -68,6 +68,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--workers", type=int, default=1, help="worker processes")
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument(
+        "--qm-max-sweeps", type=int, default=500, help="cap on DUIPI-QM sweeps per solve"
+    )
     ap.add_argument("--domains", nargs="*", choices=tuple(PAPER), default=list(PAPER))
     ap.add_argument("--methods", nargs="*", choices=METHODS, default=list(METHODS))
     args = ap.parse_args()
@@ -77,13 +80,15 @@ def main() -> None:
         f"per cell, workers={args.workers}, seed={args.seed}"
     )
     header = (
-        f"{'domain':<10} {'method':<15} {'parameters':<20} {'ours (mean ± s.e.)':>20} "
+        f"{'domain':<10} {'method':<15} {'parameters':<32} {'ours (mean ± s.e.)':>20} "
         f"{'n':>5}  {'paper':>20}  {'s/trial':>8} {'unconverged solves':>19}"
     )
     print(header)
     for domain in args.domains:
         for method in args.methods:
             params, paper_mean, paper_se = PAPER[domain][method]
+            if method == "diagonal-qm":
+                params = {**params, "max_iter": args.qm_max_sweeps}
             spec = AgentSpec(LABELS[method], method, params)
             results = run_trials(
                 domain,
@@ -101,7 +106,7 @@ def main() -> None:
             unconverged = sum(r.not_converged for r in results)
             par = ", ".join(f"{k}={v:g}" for k, v in params.items())
             print(
-                f"{domain:<10} {LABELS[method]:<15} {par:<20} {_fmt(mean, se, big):>20} "
+                f"{domain:<10} {LABELS[method]:<15} {par:<32} {_fmt(mean, se, big):>20} "
                 f"{len(results):>5}  {_fmt(paper_mean, paper_se, big):>20}  {per_trial:8.2f} "
                 f"{unconverged:>19}",
                 flush=True,
