@@ -119,10 +119,14 @@ def _walk_specs(gamma: float = 0.9) -> tuple[LogSpec, GridSpec, EstimatorSpec, S
 
 
 def _fit(
-    frame: pd.DataFrame, specs: tuple[LogSpec, GridSpec, EstimatorSpec, SolveSpec], **kw: float
+    frame: pd.DataFrame,
+    specs: tuple[LogSpec, GridSpec, EstimatorSpec, SolveSpec],
+    *,
+    holdout: float = 0.0,
+    seed: int = 0,
 ) -> FittedModel:
     log, grid, estimator, _ = specs
-    return fit_model(lambda: iter([frame]), log, grid, estimator, **kw)  # type: ignore[arg-type]
+    return fit_model(lambda: iter([frame]), log, grid, estimator, holdout=holdout, seed=seed)
 
 
 def test_table1_through_the_pipeline_reproduces_the_papers_policy_at_xi_1() -> None:
@@ -206,7 +210,8 @@ def test_model_check_passes_on_a_markov_log() -> None:
     assert check.applicable
     assert check.passed, check.description
     assert check.episodes == 200
-    assert abs(check.z) < 3  # type: ignore[arg-type]
+    assert check.z is not None
+    assert abs(check.z) < 3
     # Independent: the observed mean return, computed here.
     log = _walk_log(_markov_step, episodes=200, length=60, seed=1)
     g = (log["reward"] * 0.9 ** log["step"]).groupby(log["episode"]).sum()
@@ -221,7 +226,8 @@ def test_model_check_fails_when_the_grid_hides_a_state_variable() -> None:
     check = report.model_check
     assert check.applicable
     assert check.passed is False
-    assert abs(check.z) > 3  # type: ignore[arg-type]
+    assert check.z is not None
+    assert abs(check.z) > 3
     assert any(w.code == "model-check" for w in report.warnings)
     assert "DISAGREES" in check.description
 
