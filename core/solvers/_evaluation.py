@@ -94,12 +94,12 @@ def full_values(
     """
     est = prep.estimate
     s = prep.n_states
-    a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
     r_pi = prep.per_state(pi * est.r_mean)
     if not need_sigma:
-        v = np.asarray(np.linalg.solve(a_mat, r_pi), dtype=np.float64)
+        v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, None)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
+    a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
     w = np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
     v = w @ r_pi
     q, v_ext, residual = _backup(prep, pi, v, gamma)

@@ -18,7 +18,7 @@ Three schedules:
   point is also the fixed point of eqs. 17–18 (Λ leaves it alone). If it oscillates, the
   policies of the cycle name the candidate support of π, and the indifference equations
   ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities
-  with ``scipy.optimize.root``. The result is verified against the limit condition of the
+  with ``scipy.optimize.root`` (df-sane). The result is verified against the limit condition of the
   harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
   adjusts the support (drops actions driven negative, adds better ones) and otherwise falls
   back to blocks of harmonic steps, each followed by a new Newton attempt.
@@ -64,9 +64,11 @@ TIE_RTOL = 1e-11
 _HARMONIC_BLOCK = 40
 # Support corrections tried per Newton attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
-# Up to this many unknown mixing probabilities, root() builds a finite-difference Jacobian
-# (one evaluation per unknown); beyond, Newton–Krylov needs far fewer evaluations.
-_DENSE_NEWTON_MAX = 24
+# The indifference equations are solved by the derivative-free spectral residual method
+# (scipy's df-sane), which needs the fewest policy evaluations of the root finders tried: on
+# 4-D grid MDPs with 131 and 320 mixed states 55 and 42, against 144 and 173 for
+# Newton–Krylov, 240 for Broyden's method (Anderson mixing did not converge); on Table 1
+# 12–19 per ξ against 16–44 for MINPACK's hybrid method with a finite-difference Jacobian.
 
 Evaluator = Callable[[NDArray[np.float64], bool], Values]
 
@@ -413,13 +415,14 @@ def _solve_indifference(
 
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
         _, qu, _ = driver.evaluate(build(x))
-        return np.asarray(qu[free_s, free_a] - qu[free_s, last[free_s]])
+        # Sign: moving mass toward an action raises its σQ (its value now depends on itself,
+        # section 4), so Q_u(a) − Q_u(last) falls as π(a) grows. df-sane steps along −F and
+        # converges fastest when the Jacobian looks like a positive multiple of I, hence the
+        # residual Q_u(last) − Q_u(a): a step then moves mass toward the better action, like Λ.
+        return np.asarray(qu[free_s, last[free_s]] - qu[free_s, free_a])
 
     if x0.size:
-        if x0.size <= _DENSE_NEWTON_MAX:
-            sol = so.root(fun, x0, method="hybr", options={"xtol": 1e-13})
-        else:
-            sol = so.root(fun, x0, method="krylov", options={"fatol": 1e-12})
+        sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12})
         x = np.asarray(sol.x, dtype=np.float64)
     else:
         x = x0

@@ -21,10 +21,11 @@ from core.estimate import Estimate, SparseRankOne
 
 __all__ = ["DENSE_SOLVE_MAX_STATES", "Prepared", "prepare"]
 
-# Up to this many states, S×S policy matrices are formed densely and solved by LAPACK: at
-# S = 1500 one dense solve takes ~40 ms and 18 MB, cheaper than any Krylov iteration over a
-# scipy operator; beyond it the diagonal method works on sparse matrices only.
-DENSE_SOLVE_MAX_STATES = 1500
+# Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (a few
+# µs at RiverSwim's size, where building a scipy operator would dominate); beyond it GMRES
+# on the sparse-plus-rank-one matrix wins: at S = 1296 with 2·10³ stored entries one DUIPI
+# evaluation takes 0.04 s against 1 s for the two dense O(S³) solves.
+DENSE_SOLVE_MAX_STATES = 200
 
 # Up to this many stored entries a matrix-vector product is one numpy gather + bincount,
 # which avoids scipy's per-call overhead (~10 µs) that dominates tiny problems (RiverSwim
