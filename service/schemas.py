@@ -19,6 +19,8 @@ __all__ = [
     "ActRequest",
     "ActResult",
     "ActionsPublic",
+    "CellCoverage",
+    "CellsCoverage",
     "Coverage",
     "DatasetPublic",
     "DatasetSummary",
@@ -301,6 +303,28 @@ class ModelSummary(_Schema):
     )
     coverage: Coverage = Field(description="How well the data cover the grid.")
     warnings: list[str] = Field(description="Things worth knowing about the fit.", examples=[[]])
+
+
+class CellCoverage(_Schema):
+    """The data in one grid cell."""
+
+    cell: int = Field(description="Row-major cell id.", examples=[14])
+    index: list[int] = Field(description="Bin index per dimension.", examples=[[2, 2]])
+    bounds: list[tuple[float, float]] = Field(
+        description="(low, high) per dimension; (v, v) for a discrete value v.",
+        examples=[[[100.0, 110.0], [0.1, 0.3]]],
+    )
+    visits: int = Field(description="Transitions observed from this cell.", examples=[250])
+    action_visits: list[int] = Field(
+        description="Transitions observed per action index.", examples=[[120, 130]]
+    )
+
+
+class CellsCoverage(_Schema):
+    """A page of cells with their observation counts, in cell-id order."""
+
+    data: list[CellCoverage] = Field(description="The cells on this page.")
+    count: int = Field(description="Total number of cells.", examples=[36])
 
 
 class ModelPublic(_Schema):

@@ -37,6 +37,7 @@ __all__ = [
     "fit_dataset_model",
     "ingest_dataset",
     "load_grid",
+    "load_model",
     "load_report",
     "load_report_bytes",
     "run_task",
@@ -210,7 +211,8 @@ def load_grid(data_dir: Path, model_id: str) -> Grid:
         return Grid.from_parts(arrays, metadata["grid"])
 
 
-def _load_model(data_dir: Path, model_id: str) -> FittedModel:
+def load_model(data_dir: Path, model_id: str) -> FittedModel:
+    """A stored model, whole (grid, counts, episode records)."""
     directory = resource_dir(data_dir, "model", model_id)
     metadata = json.loads((directory / METADATA).read_text(encoding="utf-8"))
     with np.load(directory / ARRAYS, allow_pickle=False) as npz:
@@ -226,7 +228,7 @@ def solve_policy(
     Returns:
         A small summary for the row: ξ values, whether every solve converged.
     """
-    model = _load_model(context.data_dir, request["model_id"])
+    model = load_model(context.data_dir, request["model_id"])
     report = solve_model(model, SolveSpec.model_validate(request["solve"]), progress=progress)
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)

@@ -8,9 +8,10 @@ from fastapi import APIRouter, Query, Request, Response, status
 
 from service import catalog
 from service.convert import model_public
+from service.coverage import model_coverage
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.fitting import accept_model
-from service.schemas import ModelCreate, ModelPublic, ModelsPublic, problem_response
+from service.schemas import CellsCoverage, ModelCreate, ModelPublic, ModelsPublic, problem_response
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 
@@ -57,6 +58,18 @@ def list_models(store: StoreDep, page: PageDep) -> ModelsPublic:
 def get_model(model_id: str, store: StoreDep) -> ModelPublic:
     """Get a model with its cell count, resolved edges, coverage and warnings."""
     return model_public(catalog.require(store, "model", model_id))
+
+
+@router.get(
+    "/{model_id}/coverage",
+    response_model=CellsCoverage,
+    responses={**_NOT_FOUND, 409: problem_response("The model is not fitted (yet).")},
+)
+def get_model_coverage(
+    model_id: str, store: StoreDep, settings: SettingsDep, page: PageDep
+) -> CellsCoverage:
+    """List the grid's cells with their observations per action, in cell-id order."""
+    return model_coverage(store, settings.data_dir, model_id, page)
 
 
 @router.delete(

@@ -217,3 +217,20 @@ def test_the_policy_resource_lists_its_request(client: TestClient, model: dict[s
     assert policy_id in [p["id"] for p in listed["data"]]
     spec = client.get(f"/v1/datasets/{model['dataset_id']}").json()["spec"]
     assert {k: spec[k] for k in LOG_SPEC} == LOG_SPEC
+
+
+def test_the_coverage_pages_count_each_cell_and_action_of_the_log(
+    client: TestClient, model: dict[str, Any]
+) -> None:
+    df = pd.read_csv(io.StringIO(LOG))
+    has_successor = df["episode"].eq(df["episode"].shift(-1))
+    expected = df[has_successor].groupby(["x", "a"]).size()
+    first = client.get(f"/v1/models/{model['id']}/coverage", params={"limit": 3}).json()
+    rest = client.get(f"/v1/models/{model['id']}/coverage", params={"offset": 3}).json()
+    assert (first["count"], len(first["data"]), len(rest["data"])) == (4, 3, 1)
+    for cell in first["data"] + rest["data"]:
+        x = cell["cell"]
+        assert cell["index"] == [x]
+        assert cell["bounds"] == [[float(x), float(x)]]
+        assert cell["action_visits"] == [int(expected.get((x, a), 0)) for a in (0, 1)]
+        assert cell["visits"] == sum(cell["action_visits"])
