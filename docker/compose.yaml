@@ -25,7 +25,11 @@ services:
       - "127.0.0.1:8000:8000"
     volumes:
       - sigmaq-data:/data
-    # uvicorn drains in-flight requests on SIGTERM before the container is killed.
+    # A small init as PID 1 forwards SIGTERM and reaps job workers whose parent has gone.
+    init: true
+    # On SIGTERM uvicorn drains in-flight requests and waits for running jobs; a solve still
+    # running after the grace period is killed and reported failed ("interrupted by a
+    # restart") when the service starts again, so nothing acknowledged is lost.
     stop_grace_period: 30s
     restart: unless-stopped
 
