@@ -24,9 +24,15 @@ from __future__ import annotations
 import csv
 import io
 import math
-from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, field_serializer
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializationInfo,
+    SerializerFunctionWrapHandler,
+    field_serializer,
+)
 
 from core.errors import SpecError
 from core.spec import PipelineSpec
@@ -230,15 +236,19 @@ class Report(_Model):
     curve: list[CurvePoint] = Field(description="Percentile performance per ξ (Fig. 2).")
     warnings: list[ReportWarning] = Field(description="Warnings about data and model.")
 
-    @field_serializer("spec")
-    def _resolved_spec(self, spec: PipelineSpec) -> dict[str, Any]:
+    # No return annotation on purpose: pydantic takes the serialization schema of a wrap
+    # serializer from it, and without one the OpenAPI document keeps PipelineSpec's schema.
+    @field_serializer("spec", mode="wrap")
+    def _resolved_spec(  # type: ignore[no-untyped-def]
+        self, spec: PipelineSpec, handler: SerializerFunctionWrapHandler, info: SerializationInfo
+    ):
         """Grid, estimator and solve with every default filled; the log as it was given.
 
         The log spec's CSV and MCAP options exclude each other even at their defaults, so a
         dump with defaults would not validate again; its set keys are the whole story.
         """
-        data = spec.model_dump(mode="json")
-        data["log"] = spec.log.model_dump(mode="json", exclude_unset=True)
+        data = handler(spec)
+        data["log"] = spec.log.model_dump(mode=info.mode, exclude_unset=True)
         return data
 
     def solution(self, xi: float | None = None) -> Solution:

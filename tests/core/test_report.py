@@ -62,6 +62,9 @@ def test_report_json_round_trips_through_its_own_schema(report: Report) -> None:
     schema = Report.model_json_schema()
     assert {"CellPolicy", "Solution", "Summary", "ModelCheckInfo"} <= set(schema["$defs"])
     assert json.loads(text)["spec"]["solve"]["evaluation"] == "auto"  # defaults resolved
+    # The OpenAPI document (serialization schema) still describes the spec in full.
+    served = Report.model_json_schema(mode="serialization")
+    assert served["properties"]["spec"]["$ref"] == "#/$defs/PipelineSpec"
 
 
 def test_report_layout_follows_the_grid_spec_order_and_action_labels(report: Report) -> None:
