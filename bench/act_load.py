@@ -276,6 +276,9 @@ def run_raw(
         target=_raw_load, args=(server.port, request, args.connections, args.duration, send)
     )
     process.start()
+    if process.pid is None:
+        msg = "the load generator process did not start"
+        raise RuntimeError(msg)
     pin(args.client_cpu, process.pid)
     seconds, latencies, counts = receive.recv()
     process.join(timeout=30)
