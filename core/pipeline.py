@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
+from core import solvers
 from core.counts import TransitionCounts
 from core.coverage import Coverage, coverage
 from core.errors import SpecError
@@ -48,7 +49,7 @@ from core.report import (
     Summary,
     finite,
 )
-from core.solvers import Evaluation, SolveResult, evaluate, solve
+from core.solvers import Evaluation, SolveResult
 from core.spec import (
     EpisodesStart,
     EstimatorSpec,
@@ -293,18 +294,18 @@ class _Progress:
 
 
 def solve_model(
-    model: FittedModel, solve_spec: SolveSpec, *, progress: SolveProgress | None = None
+    model: FittedModel, solve: SolveSpec, *, progress: SolveProgress | None = None
 ) -> Report:
     """Solve the fitted model for every ξ of the solve spec and build the report.
 
-    For each ξ: the certain-optimal policy (``solve_spec.method``, ``policy``), evaluated
-    with ``solve_spec.evaluation``; the ξ = 0 policy and the behaviour policy are evaluated
+    For each ξ: the certain-optimal policy (``solve.method``, ``policy``), evaluated
+    with ``solve.evaluation``; the ξ = 0 policy and the behaviour policy are evaluated
     with the same method, so the three summary figures are comparable. The curve of
     guaranteed start value against Φ(ξ) is the paper's Fig. 2.
 
     Args:
         model: The fitted model.
-        solve_spec: The solve spec (ξ or a list of ξ).
+        solve: The solve spec (ξ or a list of ξ).
         progress: Called as ``progress(fraction, iteration, residual)`` during the solves;
             if it raises, the solve stops with that exception (how the service cancels).
 
@@ -316,21 +317,21 @@ def solve_model(
         SpecError: A start state cannot be placed on the grid.
     """
     estimate = model.estimate()
-    start, start_text, start_warn = _start(model, solve_spec)
-    xis = solve_spec.xis
+    start, start_text, start_warn = _start(model, solve)
+    xis = solve.xis
     track = _Progress(progress, len(xis) + (0 not in xis) + 2)
 
     def run_one(xi: float) -> SolveResult:
-        result = solve(
+        result = solvers.solve(
             estimate,
             xi=xi,
-            gamma=solve_spec.gamma,
-            method=solve_spec.method,
-            policy=solve_spec.policy,
-            tol=solve_spec.tolerance,
-            max_iter=solve_spec.max_iterations,
+            gamma=solve.gamma,
+            method=solve.method,
+            policy=solve.policy,
+            tol=solve.tolerance,
+            max_iter=solve.max_iterations,
             start=start,
-            report_evaluation=solve_spec.evaluation,
+            report_evaluation=solve.evaluation,
             callback=track.callback(),
         )
         track.finish(result.nit, float(result.residuals[-1]) if result.nit else 0.0)
@@ -339,15 +340,15 @@ def solve_model(
     results = [run_one(x) for x in xis]
     zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
     method = zero.evaluation.method
-    behaviour = evaluate(
-        estimate, model.coverage.behaviour, gamma=solve_spec.gamma, method=method, start=start
+    behaviour = solvers.evaluate(
+        estimate, model.coverage.behaviour, gamma=solve.gamma, method=method, start=start
     )
     track.finish(0, behaviour.residual)
     check = check_model(
         estimate,
         model.coverage.behaviour,
         model.episodes,
-        gamma=solve_spec.gamma,
+        gamma=solve.gamma,
         method=method,
     )
     track.finish(0, 0.0)
@@ -363,16 +364,14 @@ def solve_model(
         )
         for r in results
     ]
-    spec = PipelineSpec(
-        log=model.log, grid=model.grid_spec, estimator=model.estimator, solve=solve_spec
-    )
+    spec = PipelineSpec(log=model.log, grid=model.grid_spec, estimator=model.estimator, solve=solve)
     return Report(
         spec=spec,
         estimator=estimate.description,
         dims=_dims(model.grid),
         actions=_actions(model),
         coverage=_coverage(model),
-        model_check=_check_info(check, solve_spec.gamma),
+        model_check=_check_info(check, solve.gamma),
         solutions=solutions,
         curve=curve,
         warnings=[*start_warn, *_data_warnings(model, check, method)],
@@ -490,10 +489,10 @@ def _f(x: float) -> float:
 
 
 def _start(
-    model: FittedModel, solve_spec: SolveSpec
+    model: FittedModel, solve: SolveSpec
 ) -> tuple[NDArray[np.float64], str, list[ReportWarning]]:
     """The start-state distribution d0 (S,), its description, and a warning if it fell back."""
-    s = solve_spec.start
+    s = solve.start
     visited = model.coverage.visited
     if isinstance(s, StatesStart):
         cells, _ = model.grid.locate(np.asarray(s.states, dtype=np.float64))
