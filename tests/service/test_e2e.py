@@ -275,3 +275,54 @@ def test_the_server_writes_no_temp_files_into_its_data_dir(
 ) -> None:
     leftovers = [p for p in Path(server.data_dir).rglob(".tmp-*")]
     assert leftovers == []
+
+
+def test_metrics_count_the_act_requests_and_the_succeeded_jobs(
+    client: httpx.Client, table1: dict[str, Any]
+) -> None:
+    path = f"/v1/policies/{table1['policy_id']}/act"
+    for _ in range(3):
+        assert client.post(path, json={"state": [2.0], "xi": 0.0}).status_code == 200
+    response = client.get("/metrics")
+    assert response.status_code == 200
+    samples = {}
+    for line in response.text.splitlines():
+        if line and not line.startswith("#"):
+            name, _, value = line.rpartition(" ")
+            samples[name] = float(value)
+    act_ok = [
+        value
+        for name, value in samples.items()
+        if name.startswith("sigmaq_http_requests_total{")
+        and 'method="POST"' in name
+        and "/act" in name
+        and 'status="200"' in name
+    ]
+    assert len(act_ok) == 1
+    assert act_ok[0] >= 3
+    assert samples['sigmaq_jobs{status="succeeded"}'] >= 1
+
+
+def test_a_cascading_delete_removes_the_resources_and_their_files(
+    server: Server, client: httpx.Client
+) -> None:
+    dataset, model, job, policy_id = solve(client, "table1", xi=0.0)
+    assert job["status"] == "succeeded"
+    dirs = [
+        server.data_dir / "datasets" / dataset["id"],
+        server.data_dir / "models" / model["id"],
+        server.data_dir / "policies" / policy_id,
+    ]
+    assert all(d.is_dir() and any(d.iterdir()) for d in dirs)
+    refused = client.delete(f"/v1/datasets/{dataset['id']}")
+    assert refused.status_code == 409
+    assert model["id"] in refused.json()["detail"]
+    assert all(d.is_dir() for d in dirs)
+    assert (
+        client.delete(f"/v1/datasets/{dataset['id']}", params={"cascade": "true"}).status_code
+        == 204
+    )
+    assert client.get(f"/v1/datasets/{dataset['id']}").status_code == 404
+    assert client.get(f"/v1/models/{model['id']}").status_code == 404
+    assert client.get(f"/v1/policies/{policy_id}").status_code == 404
+    assert [d for d in dirs if d.exists()] == []
