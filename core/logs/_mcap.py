@@ -70,6 +70,7 @@ _GROUP = 4096
 
 
 _DECODE_ERRORS = (ValueError, DecodeError, McapError, struct.error, IndexError)
+_FIELD_ERRORS = (AttributeError, KeyError, IndexError, TypeError)
 
 
 class _Truncated(Exception):
@@ -129,7 +130,8 @@ def _row_getter(
 class McapSource:
     """Reads an MCAP log as :class:`RawBatch` objects of at most ``chunk_rows`` steps.
 
-    Use as a context manager; :meth:`batches` may be called once.
+    Use as a context manager; :meth:`batches` may be called once. Message numbers in errors
+    and in ``RawBatch.rows`` count the messages of a topic in log-time order, from 1.
 
     Args:
         path: The MCAP file.
@@ -239,13 +241,13 @@ class McapSource:
             self._decoders[channel_id] = decoder
         try:
             decoded = list(map(decoder, payloads))
-        except _DECODE_ERRORS:
+        except _DECODE_ERRORS as group_error:
             for i, payload in enumerate(payloads):
                 try:
                     decoder(payload)
                 except _DECODE_ERRORS as err:
                     raise self._decode_error(topic, channel_id, first + i, err) from None
-            raise
+            raise self._decode_error(topic, channel_id, first, group_error) from None
         if decoded:
             self._check_kind(topic, decoded[0])
         return decoded
@@ -302,7 +304,7 @@ class McapSource:
         for key, path in zip(topic.keys, topic.paths, strict=True):
             try:
                 compile_path(path, mapping=isinstance(decoded, dict))(decoded)
-            except (AttributeError, KeyError, IndexError, TypeError):
+            except _FIELD_ERRORS:
                 detail = describe_failure(decoded, path)
                 msg = (
                     f"Cannot read {self.path}: message {number} on topic {topic.name!r}, "
@@ -636,7 +638,7 @@ class _Steps:
             else:
                 try:
                     values = topic.row(decoded)
-                except (AttributeError, KeyError, IndexError, TypeError):
+                except _FIELD_ERRORS:
                     raise source.field_error(topic, decoded, topic.count) from None
                 self._latest[topic.name] = (log_time, values)
         if len(self._messages) >= _GROUP:
@@ -662,13 +664,14 @@ class _Steps:
         first = step.count - len(self._pending) - len(messages) + 1
         try:
             columns = [step.column(j, messages) for j in range(len(step.keys))]
-        except (AttributeError, KeyError, IndexError, TypeError):
+        except _FIELD_ERRORS:
+            # Find the first message that lacks a field, to name it.
             for i, message in enumerate(messages):
                 try:
                     step.row(message)
-                except (AttributeError, KeyError, IndexError, TypeError):
+                except _FIELD_ERRORS:
                     raise self._source.field_error(step, message, first + i) from None
-            raise
+            raise self._source.field_error(step, messages[0], first) from None
         for j, other in enumerate(self._others):
             refs = self._aligned[j]
             for k in range(len(other.keys)):

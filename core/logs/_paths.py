@@ -93,10 +93,9 @@ def describe_failure(message: Any, path: str) -> str:
     done = ""
     for step in parse_path(path):
         if isinstance(step, int):
-            try:
-                length = len(value)
-            except TypeError:
+            if isinstance(value, dict | str | bytes) or not hasattr(value, "__len__"):
                 return f"{done or 'the message'} is not a sequence, cannot take [{step}]"
+            length = len(value)
             if not 0 <= step < length:
                 return f"index [{step}] of {done} is out of range (length {length})"
             value = value[step]

@@ -8,7 +8,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
 
-from core.errors import LogReadError
+from core.errors import LogReadError, SpecError
 from core.logs import LogStats, read_log
 from core.spec import LogSpec
 from tests.core.logs import builders
@@ -361,3 +361,52 @@ def test_a_message_on_an_unregistered_channel_is_corrupt(tmp_path):
     )
     with raises(path, message):
         read(path)
+
+
+def test_indexing_a_json_object_is_reported(tmp_path):
+    path = json_log(tmp_path, [("/step", 1, {"p": {"a": 1}, "a": 0, "r": 0})])
+    with raises(
+        path, "message 1 on topic '/step', field 'p[0]': p is not a sequence, cannot take [0]"
+    ):
+        read(path, state=["p[0]"])
+
+
+def test_a_protobuf_payload_that_does_not_parse_is_reported(tmp_path):
+    path = tmp_path / "garbage.mcap"
+    f, writer = _writer(path)
+    step = builders.step_message_class()
+    channel = writer.register_channel(
+        topic="/step", message_encoding="protobuf", schema_id=register_schema(writer, step)
+    )
+    writer.add_message(channel_id=channel, log_time=1, publish_time=1, data=b"\xff\xff\xff")
+    writer.finish()
+    f.close()
+    message = (
+        "message 1 on topic '/step' cannot be decoded as protobuf: Error parsing message with "
+        "type 'sigmaq.test.Step': Wire format was corrupt"
+    )
+    with raises(path, message):
+        read(path)
+
+
+@pytest.mark.parametrize(
+    ("path", "message"),
+    [
+        (
+            "pose..x",
+            "field path 'pose..x' is not valid at character 5: expected "
+            "name(.name|[index])*, e.g. 'pose.position[2]'",
+        ),
+        (
+            ".a",
+            "field path '.a' is not valid at character 1: expected name(.name|[index])*, "
+            "e.g. 'pose.position[2]'",
+        ),
+        ("[0]", "field path '[0]' must start with a field name"),
+        ("ab[0]cd", "field path 'ab[0]cd' needs a '.' before 'cd'"),
+    ],
+)
+def test_malformed_field_paths_are_spec_errors(tmp_path, path, message):
+    log = json_log(tmp_path, steps(2))
+    with pytest.raises(SpecError, match=f"^{re.escape(message)}$"):
+        read(log, state=[path])
