@@ -1,4 +1,4 @@
-"""Look-ups and deletes shared by the resource routers (404/409 decisions live here)."""
+"""Creating, looking up and deleting resources, shared by the routers (404/409 live here)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,18 @@ from service.errors import Conflict, NotFound, problem_from_exception
 from service.executor import JobExecutor
 from service.store import TERMINAL, JobKind, JobRow, Kind, ResourceRow, Store, new_id, utc_now
 
-__all__ = ["create_ready", "create_with_job", "delete_resource", "require", "require_ready"]
+__all__ = [
+    "RETRY_AFTER",
+    "create_ready",
+    "create_with_job",
+    "delete_resource",
+    "require",
+    "require_ready",
+]
 
 _PLURAL = {"dataset": "datasets", "model": "models", "policy": "policies"}
+# Jobs report progress every 0.2 s; a client that waits a second sees a change.
+RETRY_AFTER = {"Retry-After": "1"}
 
 
 def create_ready(
@@ -104,15 +113,12 @@ def require_ready(store: Store, kind: Kind, resource_id: str, *, purpose: str) -
             f"{kind} {resource_id!r} is still being processed (job {row.job_id!r}); poll "
             f"GET /v1/jobs/{row.job_id} and retry {purpose} when it has succeeded"
         )
-        raise Conflict(msg, resource_id=resource_id, job_id=row.job_id, headers=_RETRY)
+        raise Conflict(msg, resource_id=resource_id, job_id=row.job_id, headers=RETRY_AFTER)
     if row.status == "failed":
         reason = (row.error or {}).get("detail", "unknown reason")
         msg = f"{kind} {resource_id!r} failed ({reason}); create a new one {purpose}"
         raise Conflict(msg, resource_id=resource_id, job_id=row.job_id)
     return row
-
-
-_RETRY = {"Retry-After": "1"}
 
 
 def delete_resource(

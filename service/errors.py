@@ -166,15 +166,8 @@ def problem_from_exception(exc: BaseException, *, instance: str | None = None) -
                 return problem(
                     status, slug, title, exc.message, instance=instance, fields=exc.fields
                 )
-    if isinstance(exc, ValidationError):
-        return problem(
-            422,
-            "unprocessable-request",
-            "Unprocessable request",
-            validation_detail(exc.errors()),
-            instance=instance,
-            fields={"errors": _clean_errors(exc.errors())},
-        )
+    # Anything else, a pydantic ValidationError included, is a bug on the server side: request
+    # bodies are validated by FastAPI (RequestValidationError) and specs become SpecError.
     return problem(
         500,
         "internal-error",
@@ -230,7 +223,7 @@ def _body_problems(request: Request, exc: RequestValidationError) -> list[str] |
 
 
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
-    errors = exc.errors() if isinstance(exc, RequestValidationError | ValidationError) else []
+    errors = exc.errors() if isinstance(exc, RequestValidationError) else []
     lines = _body_problems(request, exc) if isinstance(exc, RequestValidationError) else None
     detail = "; ".join(lines) if lines else validation_detail(errors)
     fields: dict[str, Any] = {"errors": _clean_errors(errors)}
@@ -267,6 +260,5 @@ def install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(ServiceError, _service_error)
     app.add_exception_handler(CoreError, _service_error)
     app.add_exception_handler(RequestValidationError, _validation_error)
-    app.add_exception_handler(ValidationError, _validation_error)
     app.add_exception_handler(StarletteHTTPException, _http_error)
     app.add_exception_handler(Exception, _unexpected)

@@ -72,7 +72,7 @@ def _ready(store: Store, policy_id: str) -> ResourceRow:
             f"policy {policy_id!r} is not solved yet (job {row.job_id} {state}); poll "
             f"GET /v1/jobs/{row.job_id} and retry when it has succeeded"
         )
-        raise Conflict(msg, job_id=row.job_id, headers={"Retry-After": "1"})
+        raise Conflict(msg, job_id=row.job_id, headers=catalog.RETRY_AFTER)
     if row.status == "failed":
         reason = (row.error or {}).get("detail", "unknown reason")
         msg = f"policy {policy_id!r} has no report: its solve failed ({reason})"

@@ -56,17 +56,6 @@ def _parquet_source(path: Path, chunk_rows: int) -> Callable[[], Iterator[pd.Dat
     return source
 
 
-def _log_dump(spec: LogSpec) -> dict[str, Any]:
-    """The log spec as JSON that validates again.
-
-    ``LogSpec`` refuses options of the other format that were *set*, and a full dump sets
-    every field, so ``LogSpec.model_validate(spec.model_dump())`` fails for every spec (see
-    the report: core/spec.py should compare with the defaults instead). Dumping only the set
-    fields round-trips and keeps the stored model and report loadable.
-    """
-    return spec.model_dump(mode="json", exclude_unset=True)
-
-
 def _scrubbed(err: LogReadError, path: Path) -> LogReadError:
     """The same error without the server-side path of the upload (clients never see it)."""
     text = str(path)
@@ -161,7 +150,7 @@ def fit_dataset_model(
     directory = resource_dir(context.data_dir, "model", model_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_npz(directory / ARRAYS, model.to_arrays())
-    write_json(directory / METADATA, {**model.to_metadata(), "log": _log_dump(model.log)})
+    write_json(directory / METADATA, model.to_metadata())
     return _model_summary(model)
 
 
@@ -232,9 +221,7 @@ def solve_policy(
     report = solve_model(model, SolveSpec.model_validate(request["solve"]), progress=progress)
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
-    document = report.model_dump(mode="json")
-    document["spec"]["log"] = _log_dump(report.spec.log)
-    write_json(directory / REPORT, document)
+    write_json(directory / REPORT, report.model_dump(mode="json"))
     return {
         "xi": [s.xi for s in report.solutions],
         "converged": all(s.convergence.converged for s in report.solutions),
