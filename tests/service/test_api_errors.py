@@ -327,3 +327,25 @@ def test_an_oversize_json_body_is_413(client: TestClient, declare_length: bool) 
         f"the request body is larger than {JSON_BODY_LIMIT} bytes; send fewer states per "
         "request (log files go to POST /v1/datasets, which has its own limit)"
     )
+
+
+def test_start_states_of_the_wrong_width_are_422(client: TestClient, model_id: str) -> None:
+    start = {"kind": "states", "states": [[1.0, 2.0]]}
+    body = problem(
+        client.post(
+            "/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": 0, "start": start}
+        ),
+        422,
+    )
+    assert body["detail"] == (
+        "start.states must have 1 values each (one per state key ['x']), got 2"
+    )
+
+
+def test_acting_on_a_sweep_needs_a_xi(client: TestClient, model_id: str) -> None:
+    accepted = client.post(
+        "/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": [0.0, 1.0]}
+    ).json()
+    assert wait_job(client, accepted["job_id"])["status"] == "succeeded"
+    body = problem(client.post(f"/v1/policies/{accepted['id']}/act", json={"state": [1]}), 422)
+    assert body["detail"] == "the report holds several ξ [0.0, 1.0]; choose one"

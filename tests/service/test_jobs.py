@@ -255,3 +255,21 @@ def test_artifacts_of_a_policy_deleted_while_it_was_solved_are_removed(
     assert client.get(f"/v1/jobs/{accepted['job_id']}").json()["status"] == "succeeded"
     assert not (executor.context.data_dir / "policies" / accepted["id"]).exists()
     problem(client.get(f"/v1/policies/{accepted['id']}"), 404)
+
+
+def test_a_model_of_a_dataset_still_being_parsed_is_409(tmp_path: Path) -> None:
+    app = create_app(make_settings(tmp_path, inline_bytes=1))
+    app.state.executor.shutdown()
+    app.state.executor = HeldExecutor(app.state.context)
+    with TestClient(app) as client:
+        ds = upload(client, chain_log(episodes=2, steps=5)).json()
+        response = client.post("/v1/models", json={"dataset_id": ds["id"], "grid": GRID})
+        body = problem(response, 409)
+        assert body["detail"] == (
+            f"dataset {ds['id']!r} is still being processed (job {ds['job_id']!r}); poll "
+            f"GET /v1/jobs/{ds['job_id']} and retry to fit a model on it when it has succeeded"
+        )
+        assert response.headers["retry-after"] == "1"
+        app.state.executor.release()
+        ok = client.post("/v1/models", json={"dataset_id": ds["id"], "grid": GRID})
+        assert ok.status_code == 201, ok.text
