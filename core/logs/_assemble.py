@@ -193,7 +193,8 @@ class Assembler:
         key_change = np.zeros(n, dtype=bool)
         if n > 1:
             key_change[1:] = keys[1:] != keys[:-1]
-            attach = final[1:] & ~key_change[1:] if self._spec.layout == "timeseries" else False
+            # (Final observations exist only in the timeseries layout.)
+            attach = final[1:] & ~key_change[1:]
             start[1:] = key_change[1:] | final[:-1] | (flagged[:-1] & ~attach)
             if self._spec.episode_gap is not None:
                 start[1:] |= np.diff(time) > self._spec.episode_gap
