@@ -104,10 +104,10 @@ def test_serving_on_all_interfaces_without_keys_is_refused_at_start_up(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_core_imports_no_web_or_database_stack() -> None:
+def test_core_imports_nothing_of_the_web_stack_or_the_service() -> None:
     code = (
         "import sys, core, core.pipeline, core.logs, core.report\n"
-        "bad = sorted(m for m in ('fastapi', 'starlette', 'sqlite3', 'service') "
+        "bad = sorted(m for m in ('fastapi', 'starlette', 'uvicorn', 'service') "
         "if m in sys.modules)\n"
         "print(','.join(bad))"
     )
