@@ -44,8 +44,8 @@ REASONS = {
     UNALIGNED: "no aligned message",
 }
 
-_TRUE = ("1", "true", "1.0", "t", "yes")
-_FALSE = ("", "0", "false", "0.0", "f", "no")
+TRUE = ("1", "true", "1.0", "t", "yes")
+FALSE = ("", "0", "false", "0.0", "f", "no")
 
 
 class _NotAligned:
@@ -156,9 +156,9 @@ def _flag_of(v: Any) -> tuple[bool, int]:
         return bool(v), OK
     if isinstance(v, str):
         text = v.strip().lower()
-        if text in _TRUE:
+        if text in TRUE:
             return True, OK
-        if text in _FALSE:
+        if text in FALSE:
             return False, OK
     return False, INVALID_FLAG
 
@@ -241,13 +241,16 @@ def to_label(col: RawColumn, labels: Sequence[str]) -> tuple[NDArray[np.float64]
 
 def to_flag(col: RawColumn) -> tuple[NDArray[np.bool_], NDArray[np.int8]]:
     """Convert true/false or 1/0 flags (empty = false), with problem codes."""
+    if isinstance(col, pa.Array) and pa.types.is_boolean(col.type):
+        flags = col.fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
+        return flags, np.zeros(len(flags), dtype=np.int8)
     if isinstance(col, pa.Array) and pa.types.is_string(col.type):
         text = pc.utf8_lower(pc.utf8_trim_whitespace(col.fill_null("")))
-        value_set = pa.array([*_FALSE, *_TRUE], pa.string())
+        value_set = pa.array([*FALSE, *TRUE], pa.string())
         index = pc.index_in(text, value_set=value_set).to_numpy(zero_copy_only=False)
         index = index.astype(np.float64)
         codes = np.where(np.isnan(index), INVALID_FLAG, OK).astype(np.int8)
-        return index >= len(_FALSE), codes
+        return index >= len(FALSE), codes
     values = _as_list(col)
     fast = np.array(values) if values else np.zeros(0, dtype=bool)
     if fast.dtype == np.bool_ and fast.shape == (len(values),):

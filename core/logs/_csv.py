@@ -19,7 +19,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from core.errors import LogReadError
-from core.logs._convert import RawBatch
+from core.logs._convert import FALSE, TRUE, RawBatch
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 
@@ -152,9 +152,14 @@ class CsvSource:
         types = {k: pa.string() for k in keys}
         if typed:
             types.update({k: pa.float64() for k in keys if k in self._numeric})
+            flags = (spec.terminated, spec.truncated)
+            types.update({k: pa.bool_() for k in flags if k is not None and k not in self._numeric})
         if spec.episode is not None:
             types[spec.episode] = pa.dictionary(pa.int32(), pa.string())
         convert_options = pacsv.ConvertOptions(
+            # The flag spellings of the text path, in the cases pyarrow compares exactly.
+            true_values=[v for t in TRUE for v in (t, t.upper(), t.capitalize())],
+            false_values=[v for f in FALSE if f for v in (f, f.upper(), f.capitalize())],
             include_columns=keys,
             column_types=types,
             strings_can_be_null=True,
