@@ -127,7 +127,9 @@ class Result:
 Runner = Callable[[Server, str, str, str, "str | None", argparse.Namespace], Result]
 
 
-def prepare_policy(server: Server, example: str) -> tuple[str, list[float]]:
+def prepare_policy(
+    server: Server, example: str, method: str | None = None
+) -> tuple[str, list[float]]:
     """Upload an example, fit its model, solve its policy; return the policy id and a state."""
     spec = json.loads((REPO_ROOT / "examples" / f"{example}.json").read_text())
     csv_path = REPO_ROOT / "examples" / f"{example}.csv"
@@ -149,7 +151,8 @@ def prepare_policy(server: Server, example: str) -> tuple[str, list[float]]:
         )
         response.raise_for_status()
         model_id = wait_ready(client, response.json(), "/v1/models/{}")
-        response = client.post("/v1/policies", json={"model_id": model_id, **spec["solve"]})
+        solve = {**spec["solve"], **({} if method is None else {"method": method})}
+        response = client.post("/v1/policies", json={"model_id": model_id, **solve})
         response.raise_for_status()
         policy_id = wait_ready(client, response.json(), "/v1/policies/{}")
         # One warm-up call, which must succeed before any load is measured.
@@ -364,6 +367,9 @@ def main() -> None:
     parser.add_argument("--connections", type=int, default=8, help="keep-alive connections")
     parser.add_argument("--example", default="table1", help="examples/<name>.json and .csv")
     parser.add_argument("--states", type=int, default=1, help="states per act request")
+    parser.add_argument(
+        "--method", default=None, help="override the example's solve method (e.g. diagonal)"
+    )
     parser.add_argument("--py-spy", type=Path, default=None, help="py-spy binary: profile act")
     args = parser.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
@@ -380,7 +386,7 @@ def main() -> None:
             if server_cpu is not None:
                 for pid in [server.process.pid, *child_pids(server.process.pid)]:
                     os.sched_setaffinity(pid, {server_cpu})
-            policy_id, state = prepare_policy(server, args.example)
+            policy_id, state = prepare_policy(server, args.example, args.method)
             body = {"state": state} if args.states == 1 else {"states": [state] * args.states}
             load_before = os.getloadavg()[0]
             act_path = f"/v1/policies/{policy_id}/act"
@@ -399,7 +405,8 @@ def main() -> None:
         f"load generator: {'wrk -t1' if use_wrk else 'asyncio raw HTTP/1.1 (no wrk found)'}, "
         f"{args.connections} connections, {args.duration} s per run; "
         f"server on cpu {server_cpu}, client on cpu {args.client_cpu}; "
-        f"example {args.example!r}, {args.states} state(s) per act; "
+        f"example {args.example!r} (method {args.method or 'as in the example'}), "
+        f"{args.states} state(s) per act; "
         f"1-min load average {load_before:.1f} before, {load_after:.1f} after "
         f"({len(cpus)} cpus; the machine is shared, so compare with the baseline row)"
     )
