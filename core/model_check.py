@@ -27,14 +27,13 @@ are left out and counted.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from core.estimate import Estimate
-from core.solvers import evaluate
+from core.solvers import Evaluation
 from core.tally import Episodes
 
 __all__ = ["MIN_EPISODES", "TAIL_WEIGHT", "Z_CRITICAL", "ModelCheck", "check_model"]
@@ -66,7 +65,8 @@ class ModelCheck:
         predicted_sigma: Its statistical σ.
         tail: The truncation allowance added to the tolerance.
         z: ``(Ḡ − V̂) / sqrt(σ² + se²)`` (``None`` when undefined).
-        method: Evaluation method used for ``V̂``/``σ`` (``"full"`` or ``"diagonal"``).
+        method: Evaluation method used for ``V̂``/``σ`` (``"full"`` or ``"diagonal"``;
+            ``None`` when not applicable).
         description: The test in words, with its figures.
     """
 
@@ -81,26 +81,26 @@ class ModelCheck:
     predicted_sigma: float | None
     tail: float | None
     z: float | None
-    method: str
+    method: str | None
     description: str
 
 
 def check_model(
-    estimate: Estimate,
-    behaviour: NDArray[np.float64],
+    behaviour_value: Callable[[NDArray[np.float64]], Evaluation],
     episodes: Episodes,
     *,
+    n_states: int,
     gamma: float,
-    method: Literal["full", "diagonal"],
 ) -> ModelCheck:
     """Compare the model's value of the behaviour policy with the log's observed returns.
 
     Args:
-        estimate: The fitted model.
-        behaviour: Shape ``(S, A)``; the behaviour policy estimated from the log.
+        behaviour_value: ``behaviour_value(d0)`` evaluates the behaviour policy on the fitted
+            model from the start distribution ``d0`` (shape ``(S,)``), the same way as the
+            report's other figures.
         episodes: The log's episodes (held-out ones are used if there are any, else all).
+        n_states: Number of grid cells S.
         gamma: Discount γ of the solve.
-        method: ``"full"`` or ``"diagonal"`` evaluation (the one the report uses).
 
     Returns:
         The check; see the module docstring for the test.
@@ -120,13 +120,12 @@ def check_model(
             f"{TAIL_WEIGHT:g} (need {MIN_EPISODES}); {skipped} shorter episode(s) skipped"
         )
         return ModelCheck(
-            False, None, sample, n, skipped, None, None, None, None, None, None, method, text
+            False, None, sample, n, skipped, None, None, None, None, None, None, None, text
         )
     returns = episodes.returns(gamma)[use]
     mean = float(returns.mean())
     se = float(returns.std(ddof=1) / math.sqrt(n))
-    start = np.bincount(episodes.start_cell[use], minlength=estimate.n_states) / n
-    ev = evaluate(estimate, behaviour, gamma=gamma, method=method, start=start)
+    ev = behaviour_value(np.bincount(episodes.start_cell[use], minlength=n_states) / n)
     r_max = float(np.abs(episodes.rewards).max()) if episodes.rewards.size else 0.0
     truncated = use & ~episodes.terminated
     tail = float((weight * truncated).sum() / n * r_max / (1.0 - gamma))

@@ -344,12 +344,18 @@ def solve_model(
         estimate, model.coverage.behaviour, gamma=solve.gamma, method=method, start=start
     )
     track.finish(0, behaviour.residual)
+
+    def behaviour_value(d0: NDArray[np.float64]) -> Evaluation:
+        # The model check's start cells are often exactly the report's (all episodes checked
+        # in-sample): reuse that evaluation rather than invert the same system again.
+        if np.array_equal(d0, start):
+            return behaviour
+        return solvers.evaluate(
+            estimate, model.coverage.behaviour, gamma=solve.gamma, method=method, start=d0
+        )
+
     check = check_model(
-        estimate,
-        model.coverage.behaviour,
-        model.episodes,
-        gamma=solve.gamma,
-        method=method,
+        behaviour_value, model.episodes, n_states=model.grid.n_cells, gamma=solve.gamma
     )
     track.finish(0, 0.0)
 

@@ -218,7 +218,7 @@ class ModelCheckInfo(_Model):
     predicted_sigma: float | None = Field(description="Its statistical σ.")
     tail: float | None = Field(description="Allowance for truncated returns.")
     z: float | None = Field(description="(observed − predicted) / sqrt(σ² + se²).")
-    method: str = Field(description="Evaluation method of the prediction.")
+    method: str | None = Field(description="Evaluation of the prediction (null if not run).")
     gamma: float = Field(description="Discount used.")
     description: str = Field(description="The test and its outcome in words.")
 

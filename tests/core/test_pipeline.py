@@ -206,7 +206,11 @@ def test_behaviour_figures_equal_a_dense_evaluation_of_the_logged_action_frequen
 def test_model_check_passes_on_a_markov_log() -> None:
     specs = _walk_specs()
     model = _fit(_walk_log(_markov_step, episodes=200, length=60, seed=1), specs)
-    check = solve_model(model, specs[3]).model_check
+    report = solve_model(model, specs[3])
+    check = report.model_check
+    # Every episode is checked, so the prediction is the summary's behaviour value.
+    assert check.predicted == report.solution().summary.behaviour.expected
+    assert check.predicted_sigma == report.solution().summary.behaviour.sigma
     assert check.applicable
     assert check.passed, check.description
     assert check.episodes == 200
