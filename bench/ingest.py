@@ -192,11 +192,22 @@ def child(kind: str, path: str) -> dict:
     elif kind != "noop":
         raise SystemExit(f"unknown child kind {kind!r}")
     seconds = time.perf_counter() - start
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+    peak = _peak_rss_mib()
     # CPU time of all threads: on a shared machine it says what the work costs, wall time
     # says what the user waits.
     cpu_seconds = time.process_time() - cpu
     return {"count": count, "seconds": seconds, "cpu_seconds": cpu_seconds, "peak_rss_mib": peak}
+
+
+def _peak_rss_mib() -> float:
+    """High-water RSS of this process image (VmHWM).
+
+    Not ``ru_maxrss``: that survives ``exec`` and would report the parent's peak.
+    """
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def measure(kind: str, path: Path | str) -> dict:
@@ -221,6 +232,9 @@ def cpu_rate(result: dict) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scale", type=float, default=1.0, help="size factor (default 1)")
+    parser.add_argument(
+        "--part", choices=["all", "csv", "mcap", "rss"], default="all", help="what to measure"
+    )
     parser.add_argument("--child", nargs=2, metavar=("KIND", "PATH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -234,59 +248,78 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="sigmaq-bench-") as tmp:
         tmpdir = Path(tmp)
         t0 = time.perf_counter()
-        write_csv(tmpdir / "big.csv", big)
-        write_csv(tmpdir / "small.csv", small)
-        for encoding in ("protobuf", "json"):
-            write_mcap(tmpdir / f"{encoding}.mcap", messages, encoding)
-        write_mcap(tmpdir / "protobuf_small.mcap", messages // 10, "protobuf")
+        part = args.part
+        if part in ("all", "csv", "rss"):
+            write_csv(tmpdir / "big.csv", big)
+        if part in ("all", "rss"):
+            write_csv(tmpdir / "small.csv", small)
+            write_mcap(tmpdir / "protobuf_small.mcap", messages // 10, "protobuf")
+        if part in ("all", "mcap", "rss"):
+            write_mcap(tmpdir / "protobuf.mcap", messages, "protobuf")
+        if part in ("all", "mcap"):
+            write_mcap(tmpdir / "json.mcap", messages, "json")
         print(f"generated the files in {time.perf_counter() - t0:.1f} s")
-        size = (tmpdir / "big.csv").stat().st_size / 2**20
-        print(f"\nCSV, {big:,} rows ({size:.0f} MiB)")
-        ours = measure("csv", tmpdir / "big.csv")
-        base = measure("csv-baseline", tmpdir / "big.csv")
-        print("                      wall M rows/s   per CPU-second")
+        if part in ("all", "csv"):
+            bench_csv(tmpdir, big)
+        if part in ("all", "mcap"):
+            bench_mcap(tmpdir, messages)
+        if part in ("all", "rss"):
+            bench_rss(tmpdir, big, small, messages)
+        print(f"load average at end: {os.getloadavg()[0]:.1f}")
+
+
+def bench_csv(tmpdir: Path, big: int) -> None:
+    size = (tmpdir / "big.csv").stat().st_size / 2**20
+    print(f"\nCSV, {big:,} rows ({size:.0f} MiB)")
+    ours = measure("csv", tmpdir / "big.csv")
+    base = measure("csv-baseline", tmpdir / "big.csv")
+    print("                      wall M rows/s   per CPU-second")
+    print(
+        f"  read_log            {rate(ours) / 1e6:8.2f}   {cpu_rate(ours) / 1e6:8.2f}"
+        "   (target ≥ 1.00 wall)"
+    )
+    print(
+        f"  pyarrow parse only  {rate(base) / 1e6:8.2f}   {cpu_rate(base) / 1e6:8.2f}   (baseline)"
+    )
+    print(
+        f"  read_log / baseline {rate(ours) / rate(base):8.2f}   "
+        f"{cpu_rate(ours) / cpu_rate(base):8.2f}"
+    )
+
+
+def bench_mcap(tmpdir: Path, messages: int) -> None:
+    for encoding, target in (("protobuf", "(target ≥ 200)"), ("json", "(no target)")):
+        path = tmpdir / f"{encoding}.mcap"
+        mib = path.stat().st_size / 2**20
+        print(f"\nMCAP {encoding}, {messages:,} messages ({mib:.0f} MiB, zstd chunks)")
+        ours = measure("mcap", path)
+        base = measure("mcap-baseline", path)
+        print("                      wall k msg/s    per CPU-second")
         print(
-            f"  read_log            {rate(ours) / 1e6:8.2f}   {cpu_rate(ours) / 1e6:8.2f}"
-            "   (target ≥ 1.00 wall)"
+            f"  read_log            {rate(ours) / 1e3:8.0f}   {cpu_rate(ours) / 1e3:8.0f}"
+            f"   {target}"
         )
         print(
-            f"  pyarrow parse only  {rate(base) / 1e6:8.2f}   {cpu_rate(base) / 1e6:8.2f}"
+            f"  mcap library path   {rate(base) / 1e3:8.0f}   {cpu_rate(base) / 1e3:8.0f}"
             "   (baseline)"
         )
         print(
             f"  read_log / baseline {rate(ours) / rate(base):8.2f}   "
             f"{cpu_rate(ours) / cpu_rate(base):8.2f}"
         )
-        for encoding, target in (("protobuf", "(target ≥ 200)"), ("json", "(no target)")):
-            path = tmpdir / f"{encoding}.mcap"
-            mib = path.stat().st_size / 2**20
-            print(f"\nMCAP {encoding}, {messages:,} messages ({mib:.0f} MiB, zstd chunks)")
-            ours = measure("mcap", path)
-            base = measure("mcap-baseline", path)
-            print("                      wall k msg/s    per CPU-second")
-            print(
-                f"  read_log            {rate(ours) / 1e3:8.0f}   {cpu_rate(ours) / 1e3:8.0f}"
-                f"   {target}"
-            )
-            print(
-                f"  mcap library path   {rate(base) / 1e3:8.0f}   {cpu_rate(base) / 1e3:8.0f}"
-                "   (baseline)"
-            )
-            print(
-                f"  read_log / baseline {rate(ours) / rate(base):8.2f}   "
-                f"{cpu_rate(ours) / cpu_rate(base):8.2f}"
-            )
-        print("\nPeak RSS (fresh process each)")
-        idle = measure("noop", "-")["peak_rss_mib"]
-        print(f"  interpreter + imports          {idle:7.0f} MiB")
-        for label, kind, path in (
-            (f"CSV {small:,} rows", "csv", tmpdir / "small.csv"),
-            (f"CSV {big:,} rows", "csv", tmpdir / "big.csv"),
-            (f"MCAP {messages // 10:,} messages", "mcap", tmpdir / "protobuf_small.mcap"),
-            (f"MCAP {messages:,} messages", "mcap", tmpdir / "protobuf.mcap"),
-        ):
-            print(f"  {label:<30} {measure(kind, path)['peak_rss_mib']:7.0f} MiB")
-        print(f"load average at end: {os.getloadavg()[0]:.1f}")
+
+
+def bench_rss(tmpdir: Path, big: int, small: int, messages: int) -> None:
+    print("\nPeak RSS (fresh process each)")
+    idle = measure("noop", "-")["peak_rss_mib"]
+    print(f"  interpreter + imports          {idle:7.0f} MiB")
+    for label, kind, path in (
+        (f"CSV {small:,} rows", "csv", tmpdir / "small.csv"),
+        (f"CSV {big:,} rows", "csv", tmpdir / "big.csv"),
+        (f"MCAP {messages // 10:,} messages", "mcap", tmpdir / "protobuf_small.mcap"),
+        (f"MCAP {messages:,} messages", "mcap", tmpdir / "protobuf.mcap"),
+    ):
+        print(f"  {label:<30} {measure(kind, path)['peak_rss_mib']:7.0f} MiB")
 
 
 if __name__ == "__main__":
