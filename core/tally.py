@@ -100,9 +100,10 @@ class Episodes:
 
     def returns(self, gamma: float) -> NDArray[np.float64]:
         """Shape ``(E,)``: observed discounted returns ``Σ_t γ^t r_t`` over each episode's steps."""
-        step = np.arange(self.rewards.size) - np.repeat(self.reward_indptr[:-1], self.lengths)
+        owner = np.repeat(np.arange(self.n_episodes), self.lengths)
+        step = np.arange(self.rewards.size) - self.reward_indptr[owner]
         weighted = self.rewards * gamma ** step.astype(np.float64)
-        return np.asarray(np.add.reduceat(weighted, self.reward_indptr[:-1]) * (self.lengths > 0))
+        return np.bincount(owner, weights=weighted, minlength=self.n_episodes).astype(np.float64)
 
 
 @dataclass(frozen=True, eq=False)

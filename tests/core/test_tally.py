@@ -149,3 +149,20 @@ def test_an_unknown_action_in_the_log_stops_the_tally_naming_it() -> None:
     msg = "unknown action 2.0; the actions are [-1, 0, 1]"
     with pytest.raises(SpecError, match=f"^{re.escape(msg)}$"):
         tally([log], _grid())
+
+
+def test_episodes_without_any_step_have_a_zero_return_and_length() -> None:
+    log = _log(seed=6, episodes=3)
+    again = log[log["episode"] == 0].copy()
+    again["episode"] = 3
+    lone = log.iloc[[0]].copy()  # the last episode is a single final observation
+    lone["episode"], lone["action"], lone["reward"] = 4, np.nan, np.nan
+    lone[["ns.x", "ns.y"]] = np.nan
+    t = tally([pd.concat([log, again, lone], ignore_index=True)], _grid())
+    e = t.episodes
+    assert e.n_episodes == 5
+    assert e.lengths[4] == 0
+    returns = e.returns(0.5)
+    assert returns[4] == 0.0
+    assert returns[3] == pytest.approx(returns[0])
+    assert e.start_cell[4] == _cell(lone["s.x"].iloc[0], lone["s.y"].iloc[0])
