@@ -22,6 +22,11 @@ returns) or are long enough that ``γ^T ≤ TAIL_WEIGHT`` are checked, and the w
 missing tail, the mean of ``γ^T · max|r| / (1 − γ)`` over the truncated ones (``max|r|`` the
 largest observed reward magnitude), is added to the tolerance as ``tail``. Shorter episodes
 are left out and counted.
+
+Episodes are the log's (see :mod:`core.table`): their rows must be consecutive steps. An
+explicit-transitions log of scattered operating points has no trajectories, and its check is
+as meaningless as its "episodes"; such a log normally has no episode column and then forms a
+single episode, for which the check reports itself not applicable.
 """
 
 from __future__ import annotations
