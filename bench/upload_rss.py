@@ -129,6 +129,18 @@ class RssSampler:
             self._stop.wait(self._interval)
 
 
+def vm_hwm(pid: int) -> int:
+    """The kernel's record of a process's peak RSS since it started (VmHWM), in bytes."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except FileNotFoundError:
+        return 0
+    return 0
+
+
 def _pss(process: psutil.Process) -> int:
     """Proportional set size: shared pages split between the processes that map them."""
     try:
@@ -157,6 +169,8 @@ class Measured:
     peak_worker_mb: float
     peak_total_mb: float
     peak_pss_mb: float
+    hwm_server_mb: float
+    hwm_worker_mb: float
     samples: int
 
     def line(self) -> str:
@@ -165,7 +179,9 @@ class Measured:
             f"({self.body_mb / max(self.upload_s, 1e-9):6.1f} MB/s)  ingest {self.ingest_s:6.1f} s "
             f"[{self.status}]  peak RSS: server {self.peak_server_mb:6.1f} MB, one job worker "
             f"{self.peak_worker_mb:6.1f} MB, sum of the tree {self.peak_total_mb:6.1f} MB "
-            f"(PSS {self.peak_pss_mb:6.1f} MB) ({self.samples} samples)"
+            f"(PSS {self.peak_pss_mb:6.1f} MB) ({self.samples} samples); kernel VmHWM "
+            f"since start: server {self.hwm_server_mb:6.1f} MB, largest worker "
+            f"{self.hwm_worker_mb:6.1f} MB"
         )
 
 
@@ -194,7 +210,10 @@ def upload(server: Server, name: str, size: int, interval: float) -> Measured:
                 break
             time.sleep(0.2)
         ended = time.perf_counter()
+    workers = psutil.Process(server.process.pid).children(recursive=True)
     return Measured(
+        hwm_server_mb=vm_hwm(server.process.pid) / MB,
+        hwm_worker_mb=max((vm_hwm(w.pid) for w in workers), default=0) / MB,
         name=name,
         body_mb=sent[0] / MB,
         upload_s=uploaded - start,
