@@ -378,3 +378,15 @@ def test_chunked_fit_equals_whole_fit() -> None:
     for k, v in whole.to_arrays().items():
         np.testing.assert_array_equal(parts.to_arrays()[k], v, err_msg=k)
     assert solve_model(whole, solve).model_dump() == solve_model(parts, solve).model_dump()
+
+
+def test_no_gain_is_warned_when_the_guarantee_does_not_beat_todays_operation() -> None:
+    spec = parse_spec({**TABLE1, "solve": {**TABLE1["solve"], "xi": [1.0, 0.0, -3.0]}})
+    model = fit_model(lambda: iter([_table1_frame()]), spec.log, spec.grid, spec.estimator)
+    report = solve_model(model, spec.solve)
+    flagged = [any(w.code == "no-gain" for w in s.warnings) for s in report.solutions]
+    below = [s.summary.solved.guaranteed <= s.summary.behaviour.expected for s in report.solutions]
+    # ξ = 1 promises less than the operators earn on average; ξ = 0 beats them in expectation;
+    # ξ = −3's optimistic bound lies above it.
+    assert below == [True, False, False]
+    assert flagged == below
