@@ -67,6 +67,10 @@ _LOG_TIME = "log time"
 # Steps are decoded and their fields extracted in groups of this many messages: large enough
 # for the per-group overhead to vanish, small enough that the decoded objects stay small.
 _GROUP = 4096
+# Raw values wait in Python lists (about 40 bytes per value) until a batch is converted, so a
+# batch holds at most this many steps whatever chunk_rows says: chunks are "at most
+# chunk_rows" rows, and memory stays near 30 MB instead of growing to chunk_rows steps.
+_MAX_BATCH = 1 << 16
 
 
 _DECODE_ERRORS = (ValueError, DecodeError, McapError, struct.error, IndexError)
@@ -688,7 +692,7 @@ class _Steps:
         """Raw batches of ``chunk_rows`` steps (and the remainder when ``final``)."""
         if final:
             self._extract()
-        size = self._source.chunk_rows
+        size = min(self._source.chunk_rows, _MAX_BATCH)
         while len(self._numbers) >= size or (final and self._numbers):
             n = min(size, len(self._numbers))
             columns = {k: c[:n] for k, c in zip(self._keys, self._columns, strict=True)}
