@@ -13,6 +13,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
+from fastapi.responses import JSONResponse
 
 from service.artifacts import remove_orphans
 from service.auth import require_api_key
@@ -69,15 +70,22 @@ def create_app(settings: Settings) -> FastAPI:
     executor = make_executor(context, settings.executor, settings.workers)
 
     @asynccontextmanager
-    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+    async def lifespan(running: FastAPI) -> AsyncIterator[None]:
         yield
-        executor.shutdown()
+        running.state.executor.shutdown()
 
+    # Decision: with API keys configured, the OpenAPI document needs a key like every other
+    # endpoint but /healthz, and the interactive pages (/docs, /redoc) are off: a browser
+    # page cannot send the key. The document is in the repository (openapi/openapi.json).
+    open_docs = not settings.api_keys
     app = FastAPI(
         title="SigmaQ",
         version="0.1.0",
         description=_DESCRIPTION,
         lifespan=lifespan,
+        openapi_url="/openapi.json" if open_docs else None,
+        docs_url="/docs" if open_docs else None,
+        redoc_url="/redoc" if open_docs else None,
     )
     app.state.settings = settings
     app.state.store = store
@@ -91,4 +99,11 @@ def create_app(settings: Settings) -> FastAPI:
     secured = [Depends(require_api_key)]
     for router in (datasets.router, models.router, policies.router, jobs.router):
         app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)
+    if not open_docs:
+
+        @app.get("/openapi.json", include_in_schema=False, dependencies=secured)
+        def openapi_document() -> JSONResponse:
+            """The OpenAPI document (needs a key when keys are configured)."""
+            return JSONResponse(app.openapi())
+
     return app

@@ -113,3 +113,18 @@ def test_core_imports_nothing_of_the_web_stack_or_the_service() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_with_keys_the_openapi_document_needs_one_and_the_docs_pages_are_off(
+    secured: TestClient,
+) -> None:
+    problem(secured.get("/openapi.json"), 401)
+    document = secured.get("/openapi.json", headers={"X-API-Key": KEY}).json()
+    assert document["info"]["title"] == "SigmaQ"
+    for page in ("/docs", "/redoc"):
+        problem(secured.get(page, headers={"X-API-Key": KEY}), 404)
+
+
+def test_without_keys_the_docs_are_served(client: TestClient) -> None:
+    assert client.get("/openapi.json").json()["info"]["title"] == "SigmaQ"
+    assert client.get("/docs").status_code == 200
