@@ -349,7 +349,12 @@ def _mix(driver: _Driver, tol: float, cycle: list[NDArray[np.int64]]) -> JointOu
                 pi = harmonic_step(pi, a_max, t)
             support = hits
     except _BudgetExhausted:
-        return driver.best_outcome(Status.MAX_ITERATIONS)
+        pass
+    # Out of budget: the latest harmonic iterate is the closest to the fixed point (the
+    # best start value among unconverged policies means nothing here); evaluate it outside
+    # the budget so that the returned Q and σQ belong to it.
+    final = driver.evaluator(pi.ravel(), True)
+    return JointOutcome(pi, final, Status.MAX_ITERATIONS, driver.residuals)
 
 
 def _newton(

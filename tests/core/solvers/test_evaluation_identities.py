@@ -102,3 +102,17 @@ def test_diagonal_sigma_is_smaller_than_full_where_pairs_share_successors() -> N
     full = evaluate(mdp.estimate, pi, gamma=0.95)
     diagonal = evaluate(mdp.estimate, pi, gamma=0.95, method="diagonal")
     assert np.all(diagonal.sigma_v < full.sigma_v)
+
+
+def test_row_blocks_of_p_w_give_the_unblocked_sigma(monkeypatch: pytest.MonkeyPatch) -> None:
+    import core.solvers._evaluation as evaluation_module
+
+    mdp = _mdp(3, 0.4, n_states=5, n_actions=3)
+    pi = _policy(3, 5, 3)
+    whole = evaluate(mdp.estimate, pi, gamma=0.9)
+    # One row of P·W per block (8 bytes × 5 states).
+    monkeypatch.setattr(evaluation_module, "_G_BLOCK_BYTES", 40)
+    blocked = evaluate(mdp.estimate, pi, gamma=0.9)
+    np.testing.assert_allclose(blocked.sigma_q, whole.sigma_q, atol=1e-13, rtol=0)
+    _, cov_q, _ = dense_evaluation(mdp, pi, 0.9)
+    np.testing.assert_allclose(blocked.sigma_q.ravel() ** 2, np.diag(cov_q), atol=TOL, rtol=0)
