@@ -174,8 +174,9 @@ class LogSpec(_Spec):
     time: str | None = Field(
         default=None,
         description=(
-            "Key of the time in seconds. CSV without it: time is NaN. MCAP without it: the log "
-            "time of the step message."
+            "Key of the time: seconds, ISO 8601 text (no zone = UTC) or a ROS time (sec, "
+            "nanosec). CSV without it: time is NaN. MCAP without it: the log time of the step "
+            "message."
         ),
         examples=["timestamp"],
     )

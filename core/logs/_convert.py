@@ -17,6 +17,7 @@ import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from typing import Any, Protocol
 
 import numpy as np
@@ -213,6 +214,61 @@ def _to_float_fast(
     return out, codes
 
 
+def to_time(col: RawColumn, decimal: str = ".") -> tuple[NDArray[np.float64], NDArray[np.int8]]:
+    """Times in seconds, with problem codes.
+
+    Numbers are taken as seconds. Text that is not a number is read as an ISO 8601 time and
+    becomes seconds since 1970-01-01 UTC; a time without a zone is taken as UTC, since a log
+    rarely says its zone and a wrong but consistent offset changes no duration. A ROS time
+    (``sec`` and ``nanosec`` fields) becomes ``sec + nanosec / 1e9``. Float seconds since 1970
+    resolve about 0.2 µs, far below any step of a plant log.
+    """
+    values, codes = to_float(col, decimal)
+    bad = np.flatnonzero(codes == NON_NUMERIC)
+    if bad.size and isinstance(col, pa.Array) and pa.types.is_string(col.type):
+        parsed = _iso_seconds(col.take(pa.array(bad)))
+        if parsed is not None:
+            values[bad] = parsed
+            codes[bad] = OK
+            bad = np.empty(0, dtype=np.intp)
+    if bad.size:
+        raw = _as_list(col)
+        for i in bad:
+            seconds = _seconds_of(raw[i])
+            if seconds is not None:
+                values[i], codes[i] = seconds, OK
+    return values, codes
+
+
+def _iso_seconds(text: Any) -> NDArray[np.float64] | None:
+    """Vectorised ISO 8601 parse of a string array (all or nothing), in seconds."""
+    for kind in (pa.timestamp("ns"), pa.timestamp("ns", tz="UTC")):
+        try:
+            stamps = pc.cast(text, kind)
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            continue
+        ns = stamps.cast(pa.int64()).to_numpy(zero_copy_only=False)
+        seconds: NDArray[np.float64] = ns / 1e9
+        return seconds
+    return None
+
+
+def _seconds_of(v: Any) -> float | None:
+    if isinstance(v, str):
+        try:
+            stamp = datetime.fromisoformat(v.strip())
+        except ValueError:
+            return None
+        if stamp.tzinfo is None:
+            stamp = stamp.replace(tzinfo=UTC)
+        return stamp.timestamp()
+    sec = v.get("sec") if isinstance(v, dict) else getattr(v, "sec", None)
+    nanosec = v.get("nanosec") if isinstance(v, dict) else getattr(v, "nanosec", None)
+    if isinstance(sec, numbers.Real) and isinstance(nanosec, numbers.Real):
+        return float(sec) + float(nanosec) / 1e9
+    return None
+
+
 def to_label(col: RawColumn, labels: Sequence[str]) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
     """Map text actions to their index in ``labels`` (float64), with problem codes."""
     if isinstance(col, pa.Array) and pa.types.is_string(col.type):
@@ -350,7 +406,8 @@ def convert_batch(raw: RawBatch, spec: LogSpec, locator: Locator, stats: LogStat
         next_state = np.column_stack(columns) if n else np.empty((0, len(columns)))
 
     if spec.time is not None:
-        time = number(spec.time)
+        time, codes = to_time(raw.columns[spec.time], decimal)
+        problems.append((spec.time, codes))
     elif raw.time is not None:
         time = raw.time
     else:
@@ -442,6 +499,8 @@ def _default_expected(code: int, key: str, spec: LogSpec) -> str:
         return "a finite number"
     if key == spec.episode:
         return "an episode identifier"
+    if key == spec.time:
+        return "a time (seconds, or ISO 8601 text)"
     if key == spec.action and spec.action_labels is not None:
         return f"one of the action labels {spec.action_labels!r}"
     if key == spec.action:

@@ -234,3 +234,28 @@ def test_preview_gives_the_first_rows_and_inspect_the_statistics(tmp_path):
     assert math.isnan(stats.time_min)
     assert stats.to_dict()["time_min"] is None
     assert stats.to_dict()["dropped_rows"] == 0
+
+
+def test_iso_8601_times_become_seconds_since_1970_utc(tmp_path):
+    frame = good(4)
+    frame["t"] = [
+        "2024-01-01T00:00:00Z",
+        "2024-01-01T00:00:00.5Z",
+        "2024-01-01T01:00:10+01:00",
+        "2024-01-01T00:00:20Z",
+    ]
+    out = read(write(tmp_path, frame), time="t", episode_gap=5.0, **SPEC)
+    start = 1704067200.0  # 2024-01-01T00:00:00Z
+    assert out["time"].tolist() == [start, start + 0.5, start + 10.0, start + 20.0]
+    # A, A | B | B after a 10 s gap (> episode_gap)
+    assert out["episode"].tolist() == [0, 0, 1, 2]
+    frame["t"] = ["2024-01-01 00:00:00", "2024-01-01 00:00:01", "2024-01-01 00:00:02", "x"]
+    path = write(tmp_path, frame, "naive.csv")
+    msg = (
+        f"Cannot read {path}: row 4, column 't': expected a time (seconds, or ISO 8601 text), "
+        "found 'x'"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, time="t", **SPEC)
+    out = read(path, time="t", invalid="drop", **SPEC)
+    assert out["time"].tolist() == [start, start + 1.0, start + 2.0]

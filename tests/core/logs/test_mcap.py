@@ -410,3 +410,26 @@ def test_malformed_field_paths_are_spec_errors(tmp_path, path, message):
     log = json_log(tmp_path, steps(2))
     with pytest.raises(SpecError, match=f"^{re.escape(message)}$"):
         read(log, state=[path])
+
+
+def test_ros2_header_stamps_and_json_iso_text_are_times(tmp_path):
+    msgdef = "\n".join(
+        [
+            "builtin_interfaces/Time stamp",
+            "float64 x",
+            "float64 a",
+            "float64 r",
+            "=" * 80,
+            "MSG: builtin_interfaces/Time",
+            "int32 sec",
+            "uint32 nanosec",
+        ]
+    )
+    messages = [
+        ("/step", 1, {"stamp": {"sec": 100, "nanosec": 250_000_000}, "x": 0.0, "a": 0.0, "r": 0.0}),
+        ("/step", 2, {"stamp": {"sec": 101, "nanosec": 0}, "x": 1.0, "a": 0.0, "r": 0.0}),
+    ]
+    path = builders.write_ros2_mcap(tmp_path / "ros.mcap", messages, msgdef=msgdef)
+    assert read(path, time="stamp")["time"].tolist() == [100.25, 101.0]
+    iso = [("/step", i, {"t": f"1970-01-01T00:00:0{i}Z", "x": i, "a": 0, "r": 0}) for i in range(2)]
+    assert read(json_log(tmp_path, iso), time="t")["time"].tolist() == [0.0, 1.0]
