@@ -163,10 +163,12 @@ def child(kind: str, path: str) -> dict:
     start = time.perf_counter()
     cpu = time.process_time()
     count = 0
+    marks: list[float] = []
     if kind in ("csv", "mcap"):
         spec = LogSpec(**(csv_spec() if kind == "csv" else mcap_spec()))
         for chunk in read_log(path, spec):
             count += len(chunk)
+            marks.append(_peak_rss_mib())
     elif kind == "csv-baseline":
         options = pacsv.ConvertOptions(
             include_columns=list(columns(1)),
@@ -196,7 +198,15 @@ def child(kind: str, path: str) -> dict:
     # CPU time of all threads: on a shared machine it says what the work costs, wall time
     # says what the user waits.
     cpu_seconds = time.process_time() - cpu
-    return {"count": count, "seconds": seconds, "cpu_seconds": cpu_seconds, "peak_rss_mib": peak}
+    # The high-water mark after a quarter, half and all of the file: flat means bounded.
+    progress = [marks[max(0, len(marks) * k // 4 - 1)] for k in (1, 2, 4)] if marks else []
+    return {
+        "count": count,
+        "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
+        "peak_rss_mib": peak,
+        "peak_by_progress": progress,
+    }
 
 
 def _peak_rss_mib() -> float:
@@ -319,7 +329,12 @@ def bench_rss(tmpdir: Path, big: int, small: int, messages: int) -> None:
         (f"MCAP {messages // 10:,} messages", "mcap", tmpdir / "protobuf_small.mcap"),
         (f"MCAP {messages:,} messages", "mcap", tmpdir / "protobuf.mcap"),
     ):
-        print(f"  {label:<30} {measure(kind, path)['peak_rss_mib']:7.0f} MiB")
+        result = measure(kind, path)
+        quarter, half, _ = result["peak_by_progress"]
+        print(
+            f"  {label:<30} {result['peak_rss_mib']:7.0f} MiB"
+            f"   (peak after 1/4 of the file {quarter:.0f}, after 1/2 {half:.0f})"
+        )
 
 
 if __name__ == "__main__":
