@@ -259,3 +259,14 @@ def test_iso_8601_times_become_seconds_since_1970_utc(tmp_path):
         read(path, time="t", **SPEC)
     out = read(path, time="t", invalid="drop", **SPEC)
     assert out["time"].tolist() == [start, start + 1.0, start + 2.0]
+
+
+def test_a_header_that_is_not_text_is_an_error(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_bytes(b"\xff\xfes,a,r\n1,0,0\n")
+    msg = (
+        f"Cannot read {path}: the header line is not valid CSV text ('utf-8' codec can't decode "
+        "byte 0xff in position 0: invalid start byte)"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, **SPEC)

@@ -433,3 +433,37 @@ def test_ros2_header_stamps_and_json_iso_text_are_times(tmp_path):
     assert read(path, time="stamp")["time"].tolist() == [100.25, 101.0]
     iso = [("/step", i, {"t": f"1970-01-01T00:00:0{i}Z", "x": i, "a": 0, "r": 0}) for i in range(2)]
     assert read(json_log(tmp_path, iso), time="t")["time"].tolist() == [0.0, 1.0]
+
+
+def test_several_missing_topics_are_listed(tmp_path):
+    path = json_log(tmp_path, steps(2))
+    with raises(path, "topics ['/imu', '/reward'] not found; the file has topics ['/step']"):
+        read(path, state=["x", "/imu:w"], reward="/reward:value", align={"tolerance": 0.1})
+
+
+def test_a_missing_mcap_file_is_an_error(tmp_path):
+    path = tmp_path / "nope.mcap"
+    with raises(path, "No such file or directory"):
+        read(path)
+
+
+def test_a_record_running_past_its_chunk_is_corrupt(tmp_path):
+    path = tmp_path / "nocrc.mcap"
+    with open(path, "wb") as f:
+        writer = McapWriter(f, compression=CompressionType.NONE, enable_crcs=False)
+        writer.start()
+        channel = writer.register_channel(topic="/step", message_encoding="json", schema_id=0)
+        payload = json.dumps({"x": 0, "a": 0, "r": 0}).encode()
+        writer.add_message(channel_id=channel, log_time=1, publish_time=1, data=payload)
+        writer.finish()
+    data = bytearray(path.read_bytes())
+    record = data.index(payload) - 31  # opcode, length, then 22 bytes of message header
+    assert data[record] == 0x05
+    data[record + 1 : record + 9] = (10_000).to_bytes(8, "little")
+    path.write_bytes(bytes(data))
+    pattern = (
+        rf"^Cannot read {re.escape(str(path))}: the MCAP file is corrupt \(a record in a chunk "
+        r"runs past the chunk's end \(\d+ > \d+ bytes\)\)$"
+    )
+    with pytest.raises(LogReadError, match=pattern):
+        read(path)
