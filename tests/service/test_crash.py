@@ -1,4 +1,4 @@
-"""Crash consistency: SIGKILL the server mid-upload and mid-solve, restart on the same data dir.
+"""Crash consistency: SIGKILL the server mid-upload, mid-ingest and mid-solve, then restart.
 
 The whole process group is killed at once (server and job workers), as a container kill or
 an OOM-killed host would do. After a restart on the same data directory:
@@ -6,9 +6,10 @@ an OOM-killed host would do. After a restart on the same data directory:
 * everything acknowledged before the kill reads back identical (datasets, models, the report
   bytes and the CSV table), and the artifact files on disk are byte for byte the ones that
   were there before the interrupted request began: no partial artifact is left or visible;
-* the interrupted solve is reported as a failed job whose error says it was interrupted by a
-  restart (the service's documented choice: interrupted jobs are failed, not re-queued), and
-  its policy answers 409 with that reason;
+* an interrupted job (ingest or solve) is reported as failed, with an error saying it was
+  interrupted by a restart (the service's documented choice: interrupted jobs are failed,
+  not re-queued); its resource is failed too (a policy answers 409 with that reason), and an
+  acknowledged upload whose parse was interrupted keeps its source file byte for byte;
 * new work succeeds.
 """
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import shutil
 import threading
 import time
 from collections.abc import Iterator
@@ -155,9 +157,27 @@ def assert_intact(client: httpx.Client, before: dict[str, Any]) -> None:
         assert after[key] == before[key], key
 
 
+@pytest.fixture(scope="module")
+def golden(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """A data dir holding acknowledged work (Table 1 uploaded, fitted, solved), and what the
+    API showed for it. The server that made it was stopped cleanly; each test runs on a copy.
+    """
+    root = tmp_path_factory.mktemp("golden")
+    log = root / "server.log"
+    with running_server(root / "data", log_path=log, env=_env(root)) as srv, srv.client() as c:
+        before = acknowledged_work(c)
+    return root / "data", before
+
+
 @pytest.fixture
-def data_dir(tmp_path: Path) -> Path:
+def data_dir(tmp_path: Path, golden: tuple[Path, dict[str, Any]]) -> Path:
+    shutil.copytree(golden[0], tmp_path / "data")
     return tmp_path / "data"
+
+
+@pytest.fixture
+def before(golden: tuple[Path, dict[str, Any]]) -> dict[str, Any]:
+    return golden[1]
 
 
 @pytest.fixture
@@ -178,10 +198,10 @@ def restart(tmp_path: Path, data_dir: Path) -> Server:
 
 
 def test_a_kill_during_an_upload_keeps_what_was_acknowledged_and_leaves_no_partial_dataset(
-    tmp_path: Path, data_dir: Path, server: Server
+    tmp_path: Path, data_dir: Path, server: Server, before: dict[str, Any]
 ) -> None:
     with server.client() as client:
-        before = acknowledged_work(client)
+        assert_intact(client, before)
     files_before = artifacts(data_dir)
 
     # A large body streamed slowly: 64 KiB every 10 ms, far longer than the test waits.
@@ -269,10 +289,9 @@ def artifacts_sizes(data_dir: Path) -> dict[str, int]:
 
 
 def test_a_kill_during_a_solve_fails_the_job_as_interrupted_and_keeps_earlier_reports(
-    tmp_path: Path, data_dir: Path, server: Server
+    tmp_path: Path, data_dir: Path, server: Server, before: dict[str, Any]
 ) -> None:
     with server.client() as client:
-        before = acknowledged_work(client)
         slow_dataset = upload(client, synthetic_csv(), SLOW_LOG)
         slow_model = fit(client, slow_dataset["id"], SLOW_GRID, ESTIMATOR)
         files_before = artifacts(data_dir)
@@ -322,3 +341,51 @@ def test_the_synthetic_log_is_what_the_slow_solve_expects() -> None:
     assert values[:, 1:3].min() >= 0.0
     assert values[:, 1:3].max() <= 1.0
     assert set(np.unique(values[:, 3])) == {0.0, 1.0, 2.0}
+
+
+def test_a_kill_during_an_ingest_job_keeps_the_upload_and_fails_the_dataset_as_interrupted(
+    tmp_path: Path, data_dir: Path, server: Server, before: dict[str, Any]
+) -> None:
+    spec = before["spec"]
+    # 3 million rows (30 MB): above the inline limit (SIGMAQ_INLINE_BYTES, 8 MiB by default),
+    # so the parse runs as a job, chunk by chunk, writing the Parquet table as it goes.
+    body = b"s,a,r,s_next\n" + b"1,1,1.0,2\n" * 3_000_000
+    with server.client() as client:
+        files_before = artifacts(data_dir)
+        response = client.post(
+            "/v1/datasets",
+            files={"file": ("big.csv", body, "text/csv")},
+            data={"spec": json.dumps(spec["log"])},
+        )
+        assert response.status_code == 202, response.text
+        accepted = response.json()
+
+        def parsing() -> bool:
+            job = client.get(f"/v1/jobs/{accepted['job_id']}").json()
+            assert job["status"] in ("queued", "running"), job
+            return bool(job["status"] == "running" and job["progress"] > 0.0)
+
+        until(parsing, "the ingest job to report progress")
+    server.kill()
+
+    restarted = restart(tmp_path, data_dir)
+    try:
+        # The upload was acknowledged (202) and is kept byte for byte; the table it was
+        # being parsed into is not visible, whole or partial.
+        source = f"datasets/{accepted['id']}/source"
+        after = artifacts(data_dir)
+        assert set(after) - set(files_before) == {source}
+        assert after[source] == hashlib.sha256(body).hexdigest()
+        assert {k: v for k, v in after.items() if k != source} == files_before
+        with restarted.client() as client:
+            assert_intact(client, before)
+            job = client.get(f"/v1/jobs/{accepted['job_id']}").json()
+            assert job["status"] == "failed"
+            assert "interrupted by a restart" in job["error"]["detail"]
+            dataset = client.get(f"/v1/datasets/{accepted['id']}").json()
+            assert dataset["status"] == "failed"
+            assert dataset["summary"] is None
+            preview = client.get(f"/v1/datasets/{accepted['id']}/preview")
+            assert preview.status_code == 409
+    finally:
+        restarted.stop()
