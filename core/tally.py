@@ -1,7 +1,8 @@
 """One streaming pass over the log: transition counts, clipping, and what episodes did.
 
 Each canonical chunk (see :mod:`core.table`) is binned on the grid and reduced to
-:class:`~core.counts.TransitionCounts` with ``from_transitions``; chunks are added with ``+``.
+:class:`~core.counts.TransitionCounts` with ``from_transitions``; chunks are added with ``+``
+(pairwise, see :class:`_CountStack`).
 Memory is O(chunk + nnz) plus one float per step for the episodes' rewards, which the model
 check needs (the discount is only known at solve time, so returns cannot be summed here).
 
@@ -13,6 +14,8 @@ Rules:
       model check.
     * An episode's reward sequence holds every step with an action and a reward, including
       a last step whose successor is unknown: the reward was received.
+    * Steps must arrive in (episode, step) order, as canonical chunks have them; a step out of
+      that order is a :class:`~core.errors.LogReadError`.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from numpy.typing import NDArray
 
 from core import table
 from core.counts import TransitionCounts
-from core.errors import SpecError
+from core.errors import LogReadError, SpecError
 from core.grid import Grid
 
 __all__ = ["Episodes", "Holdout", "Tally", "tally"]
@@ -164,8 +167,8 @@ class _Acc:
     clipped: NDArray[np.int64]
     start: dict[int, int] = field(default_factory=dict)
     terminated: set[int] = field(default_factory=set)
-    episode_ids: list[NDArray[np.int64]] = field(default_factory=list)
-    steps: list[NDArray[np.int64]] = field(default_factory=list)
+    lengths: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    last: tuple[int, int] | None = None
     rewards: list[NDArray[np.float64]] = field(default_factory=list)
     seen: int = -1
     rows: int = 0
@@ -244,37 +247,75 @@ def _add_chunk(
     acc.terminated.update(episode[terminated].tolist())
 
     acted = np.isfinite(action) & np.isfinite(reward)
-    acc.episode_ids.append(episode[acted])
-    acc.steps.append(step[acted])
+    _record_steps(acc, episode[acted], step[acted])
     acc.rewards.append(reward[acted])
 
     has_next = np.isfinite(nexts).all(axis=1)
     is_transition = acted & (has_next | terminated)
-    acc.dropped += int((~is_transition).sum())
+    acc.dropped += int(np.count_nonzero(~is_transition))
     keep = is_transition & ~rule.held_out(episode)
-    nxt = np.zeros(int(keep.sum()), dtype=np.int64)
-    go_on = has_next[keep] & ~terminated[keep]
-    if go_on.any():
-        nxt_cells, nxt_clipped = grid.locate(nexts[keep][go_on])
-        nxt[go_on] = nxt_cells
-        acc.clipped_successors += int(nxt_clipped.sum())
-    act_idx = grid.action_index(action[keep])
+    to_cell = keep & has_next & ~terminated
+    next_cell = np.zeros(len(chunk), dtype=np.int64)
+    if to_cell.all():
+        # The usual time-series chunk: no row selection, so no copies of the state block.
+        next_cell, clipped_next = grid.locate(nexts)
+    elif to_cell.any():
+        next_cell[to_cell], clipped_next = grid.locate(nexts[to_cell])
+    else:
+        clipped_next = np.zeros(0, dtype=bool)
+    acc.clipped_successors += int(np.count_nonzero(clipped_next))
+    if not keep.all():
+        state, action, next_cell = state[keep], action[keep], next_cell[keep]
+        reward, terminated = reward[keep], terminated[keep]
     if not grid.action.discrete:
-        a = action[keep]
-        acc.clipped_actions += int(
-            ((a < grid.action.points[0]) | (a > grid.action.points[-1])).sum()
-        )
+        lo, hi = grid.action.points[0], grid.action.points[-1]
+        acc.clipped_actions += int(np.count_nonzero((action < lo) | (action > hi)))
     acc.counts.push(
         TransitionCounts.from_transitions(
-            state[keep],
-            act_idx,
-            nxt,
-            reward[keep],
-            terminated[keep],
+            state,
+            grid.action_index(action),
+            next_cell,
+            reward,
+            terminated,
             n_states=grid.n_cells,
             n_actions=grid.n_actions,
         )
     )
+
+
+def _record_steps(acc: _Acc, episode: NDArray[np.int64], step: NDArray[np.int64]) -> None:
+    """Count the steps per episode, checking that they come in (episode, step) order.
+
+    Canonical chunks hold each episode's rows contiguously, in step order, episodes numbered
+    in order of appearance (:mod:`core.table`), so the rewards arrive in episode order and
+    one float per step is all that must be kept.
+
+    Raises:
+        LogReadError: A step arrives out of that order.
+    """
+    if episode.size == 0:
+        return
+    de, ds = np.diff(episode), np.diff(step)
+    bad = np.flatnonzero(~((de > 0) | ((de == 0) & (ds > 0))))
+    head = (int(episode[0]), int(step[0]))
+    clash: tuple[tuple[int, int], tuple[int, int]] | None = None
+    if bad.size:
+        k = int(bad[0])
+        clash = (int(episode[k]), int(step[k])), (int(episode[k + 1]), int(step[k + 1]))
+    elif acc.last is not None and head <= acc.last:
+        clash = acc.last, head
+    if clash is not None:
+        (e0, s0), (e1, s1) = clash
+        msg = (
+            f"steps out of order: episode {e1} step {s1} comes after episode {e0} step {s0}; "
+            "each episode's rows must be contiguous and in step order"
+        )
+        raise LogReadError(msg, episode=e1, step=s1)
+    acc.last = (int(episode[-1]), int(step[-1]))
+    first, end = int(episode[0]), int(episode[-1]) + 1
+    if acc.lengths.size < end:
+        acc.lengths = np.concatenate([acc.lengths, np.zeros(end - acc.lengths.size, np.int64)])
+    acc.lengths[first:end] += np.bincount(episode - first, minlength=end - first)
 
 
 def _episodes(acc: _Acc, rule: Holdout) -> Episodes:
@@ -285,14 +326,8 @@ def _episodes(acc: _Acc, rule: Holdout) -> Episodes:
         start[ids] = np.fromiter(acc.start.values(), dtype=np.int64, count=len(acc.start))
     terminated = np.zeros(n, dtype=bool)
     terminated[list(acc.terminated)] = True
-    episode = np.concatenate([np.zeros(0, np.int64), *acc.episode_ids])
-    step = np.concatenate([np.zeros(0, np.int64), *acc.steps])
-    rewards = np.concatenate([np.zeros(0), *acc.rewards])
-    de, ds = np.diff(episode), np.diff(step)
-    if not np.all((de > 0) | ((de == 0) & (ds > 0))):
-        # Readers yield episodes contiguously in step order; anything else is sorted here.
-        order = np.lexsort((step, episode))
-        rewards = rewards[order]
     indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(episode, minlength=n), out=indptr[1:])
+    np.cumsum(acc.lengths, out=indptr[1 : acc.lengths.size + 1])
+    indptr[acc.lengths.size + 1 :] = indptr[acc.lengths.size]
+    rewards = np.concatenate([np.zeros(0), *acc.rewards])
     return Episodes(start, terminated, rule.held_out(np.arange(n, dtype=np.int64)), indptr, rewards)

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from core.errors import SpecError
+from core.errors import LogReadError, SpecError
 from core.grid import Dimension, Grid
 from core.tally import Holdout, tally
 
@@ -108,7 +108,7 @@ def test_chunked_tally_equals_the_whole_even_when_episodes_span_chunks() -> None
 
 def test_episode_records_hold_start_cells_outcomes_and_discounted_returns() -> None:
     log = _log(seed=2)
-    t = tally([log.sample(frac=1.0, random_state=3)], _grid())  # row order must not matter
+    t = tally([log.iloc[i : i + 5] for i in range(0, len(log), 5)], _grid())
     e = t.episodes
     gamma = 0.9
     for ep, rows in log.groupby("episode"):
@@ -166,3 +166,30 @@ def test_episodes_without_any_step_have_a_zero_return_and_length() -> None:
     assert returns[4] == 0.0
     assert returns[3] == pytest.approx(returns[0])
     assert e.start_cell[4] == _cell(lone["s.x"].iloc[0], lone["s.y"].iloc[0])
+
+
+def test_steps_out_of_order_are_refused_naming_where() -> None:
+    log = _log(seed=7)
+    acted = log[log["action"].notna()]
+    ep = int(acted.groupby("episode").size().pipe(lambda n: n[n >= 3]).index[0])
+    rows = acted.index[acted["episode"] == ep][:3]
+    order = list(range(len(log)))
+    order[rows[1]], order[rows[2]] = rows[2], rows[1]
+    msg = (
+        f"steps out of order: episode {ep} step 1 comes after episode {ep} step 2; each "
+        "episode's rows must be contiguous and in step order"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        tally([log.iloc[order]], _grid())
+
+
+def test_an_episode_resumed_in_a_later_chunk_is_refused() -> None:
+    log = _log(seed=7)
+    head = log[log["episode"] <= 2]
+    last = head[head["action"].notna()].iloc[-1]
+    msg = (
+        f"steps out of order: episode 1 step 0 comes after episode 2 step {last['step']}; each "
+        "episode's rows must be contiguous and in step order"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        tally([head, log[log["episode"] == 1].iloc[:1]], _grid())
