@@ -156,9 +156,10 @@ class Grid:
     """A rectangular grid over the state dimensions plus the action mapping.
 
     Attributes:
-        dims: The state dimensions, in the order of the log spec's ``state`` list.
-        action: The action axis: discrete (the logged action codes, sorted) or binned (a
-            continuous action; index = bin).
+        dims: The state dimensions, in the order of the grid spec's ``dims`` (the order of
+            the row-major cell index).
+        action: The action axis: discrete (the logged action codes, sorted, or the indices
+            of the log's action labels) or binned (a continuous action; index = bin).
         max_cells: The cap on ``n_cells`` this grid was checked against.
     """
 
