@@ -204,7 +204,7 @@ def test_a_kill_during_an_upload_keeps_what_was_acknowledged_and_leaves_no_parti
         assert_intact(client, before)
     files_before = artifacts(data_dir)
 
-    # A large body streamed slowly: 64 KiB every 10 ms, far longer than the test waits.
+    # A large body streamed slowly: 65 kB every 10 ms for 195 MB, far longer than the test waits.
     stop = threading.Event()
     boundary = "crash-test-boundary"
     log_spec = json.dumps(before["spec"]["log"])
@@ -243,8 +243,8 @@ def test_a_kill_during_an_upload_keeps_what_was_acknowledged_and_leaves_no_parti
     try:
         # The server is writing the upload: a new file under the data dir holds > 256 KiB.
         def partial_upload() -> bool:
-            new = set(artifacts_sizes(data_dir)) - set(files_before)
-            return any(artifacts_sizes(data_dir)[p] > 256 * 1024 for p in new)
+            sizes = artifacts_sizes(data_dir)
+            return any(size > 256 * 1024 for p, size in sizes.items() if p not in files_before)
 
         until(partial_upload, "the upload to reach the data dir")
         server.kill()
