@@ -26,6 +26,11 @@ def print_environment(title: str) -> None:
         f"CPUs {os.cpu_count()} (usable {len(os.sched_getaffinity(0))}), {platform.machine()}, "
         f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}"
     )
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(
+        f"# load average {load} (the machine is shared: wall times inflate under load, CPU "
+        "times of this process much less)"
+    )
 
 
 def timed(fn: Callable[[], T]) -> tuple[T, float]:
@@ -33,6 +38,13 @@ def timed(fn: Callable[[], T]) -> tuple[T, float]:
     t0 = time.perf_counter()
     out = fn()
     return out, time.perf_counter() - t0
+
+
+def timed2(fn: Callable[[], T]) -> tuple[T, float, float]:
+    """Run ``fn`` once; return its result, the wall time and this process's CPU time (s)."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
 def mean_se(values: list[float]) -> tuple[float, float]:

@@ -283,7 +283,8 @@ class AgentSpec:
 @dataclass(frozen=True)
 class TrialResult:
     total_reward: float
-    seconds: float
+    seconds: float  # wall time of the loop
+    cpu_seconds: float  # CPU time of this process during the loop
     not_converged: int  # solves that reported converged=False (uncertainty agents only)
     statuses: dict[str, int]  # solver status (first words of its message) -> solves
 
@@ -297,7 +298,7 @@ def run_trial(
     rng = np.random.default_rng(np.random.SeedSequence([seed, trial]))
     sim = DOMAINS[domain]()
     agent = spec.build(sim, gamma)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     state, total = sim.reset(rng), 0.0
     for _ in range(steps):
         action = agent.act(state)
@@ -305,10 +306,11 @@ def run_trial(
         agent.observe(state, action, reward, nxt)
         total += reward
         state = sim.reset(rng) if terminated else nxt
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     return TrialResult(
         total,
         seconds,
+        cpu,
         int(getattr(agent, "n_not_converged", 0)),
         dict(getattr(agent, "statuses", {})),
     )

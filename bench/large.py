@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from bench._common import print_environment, timed
+from bench._common import print_environment, timed, timed2
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
 from core import TransitionCounts
@@ -95,9 +95,9 @@ def main() -> None:
     del data
 
     alpha = 1.0 / plant.n_states
-    est, t_fit = timed(lambda: fit(counts, DirichletTransitions(alpha), MeanRewards()))
+    est, t_fit, c_fit = timed2(lambda: fit(counts, DirichletTransitions(alpha), MeanRewards()))
     mask = default_allowed(est.supported, plant.n_actions)
-    vi, t_vi = timed(
+    vi, t_vi, c_vi = timed2(
         lambda: value_iteration(
             est.P.sparse,
             est.r_mean,
@@ -121,24 +121,28 @@ def main() -> None:
             report_evaluation="diagonal",
         )
 
-    d0, t_d0 = timed(lambda: duipi(0.0))
-    d1, t_d1 = timed(lambda: duipi(1.0))
+    d0, t_d0, c_d0 = timed2(lambda: duipi(0.0))
+    d1, t_d1, c_d1 = timed2(lambda: duipi(1.0))
     dq = float(np.max(np.abs(np.asarray(d0.q) - vi.q)))
     dpi = int(np.sum(np.asarray(d0.policy).argmax(axis=1) != vi.q.argmax(axis=1)))
 
     rows = [
-        ("generate transitions (not a target)", t_gen, "", ""),
-        ("count: one pass", t_one, "", f"nnz={counts.nnz}"),
-        (f"count: streamed, chunks of {args.chunk}", t_stream, "", f"same counts: {same}"),
-        ("fit Dirichlet(alpha=1/S) + mean rewards", t_fit, "", ""),
-        ("plain sparse value iteration (baseline)", t_vi, "", f"sweeps={vi.nit}"),
-        ("DUIPI xi=0", t_d0, "<= 30 s", f"nit={d0.nit} converged={d0.converged}"),
-        ("DUIPI xi=1", t_d1, "<= 30 s", f"nit={d1.nit} converged={d1.converged}"),
+        ("generate transitions (not a target)", t_gen, None, "", ""),
+        ("count: one pass", t_one, None, "", f"nnz={counts.nnz}"),
+        (f"count: streamed, chunks of {args.chunk}", t_stream, None, "", f"same counts: {same}"),
+        ("fit Dirichlet(alpha=1/S) + mean rewards", t_fit, c_fit, "", ""),
+        ("plain sparse value iteration (baseline)", t_vi, c_vi, "", f"sweeps={vi.nit}"),
+        ("DUIPI xi=0", t_d0, c_d0, "<= 30 s", f"nit={d0.nit} converged={d0.converged}"),
+        ("DUIPI xi=1", t_d1, c_d1, "<= 30 s", f"nit={d1.nit} converged={d1.converged}"),
     ]
-    print(f"{'step':<44} {'seconds':>9}  {'target':<9} notes")
-    for name, sec, target, note in rows:
-        print(f"{name:<44} {sec:9.2f}  {target:<9} {note}")
-    print(f"DUIPI(xi=0) / value iteration time ratio: {t_d0 / t_vi:.2f} (target <= 1.5)")
+    print(f"{'step':<44} {'wall s':>8} {'CPU s':>8}  {'target':<9} notes")
+    for name, sec, cpu, target, note in rows:
+        cpu_s = f"{cpu:8.2f}" if cpu is not None else f"{'':8}"
+        print(f"{name:<44} {sec:8.2f} {cpu_s}  {target:<9} {note}")
+    print(
+        f"DUIPI(xi=0) / value iteration: wall {t_d0 / t_vi:.2f}, CPU {c_d0 / c_vi:.2f} "
+        "(target <= 1.5)"
+    )
     print(f"max |Q_DUIPI(xi=0) - Q_VI| = {dq:.3g}; states whose greedy action differs: {dpi}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS of this process: {peak:.0f} MiB")

@@ -16,9 +16,15 @@ the part of every figure that is not the solver's):
 * DUIPI, stochastic certain-optimal at ξ = 1 (target ≤ 0.5 s),
 * full-matrix UP, stochastic certain-optimal at ξ = 1 (target ≤ 10 s, peak memory ≤ 2 GB).
 
+The solvers' outer iterations (policy evaluations) are capped by ``--max-iter`` (default 20)
+so that the script finishes in minutes whatever the solver does; the notes give the number
+of iterations, CPU seconds per iteration and whether the solve converged, so a capped run
+still shows the cost of a converged one. Plain value iteration counts sweeps instead.
+
 Run from the repository root::
 
     .venv/bin/python bench/plant_grid.py [--side 6] [--dims 4] [--transitions 10000] [--xi 1]
+        [--max-iter 20]
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
     est = fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards())
     mask = default_allowed(est.supported, plant.n_actions)
     out: dict[str, object] = {"nnz": counts.nnz}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if what == "vi":
         vi = value_iteration(
             est.P.sparse,
@@ -68,7 +74,14 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
         from core.solvers import solve
 
         res = solve(
-            est, xi=args.xi, gamma=GAMMA, method=what, policy="stochastic", tol=TOL, allowed=mask
+            est,
+            xi=args.xi,
+            gamma=GAMMA,
+            method=what,
+            policy="stochastic",
+            tol=TOL,
+            allowed=mask,
+            max_iter=args.max_iter,
         )
         pi = np.asarray(res.policy)
         out.update(
@@ -79,6 +92,7 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
             mean_v=float(np.asarray(res.v).mean()),
         )
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.process_time() - c0
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
@@ -91,6 +105,7 @@ def main() -> None:
     ap.add_argument("--transitions", type=int, default=10_000)
     ap.add_argument("--xi", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-iter", type=int, default=20, help="cap on the solvers' outer iterations")
     ap.add_argument("--only", choices=MEASUREMENTS, nargs="*", default=list(MEASUREMENTS))
     ap.add_argument("--child", choices=MEASUREMENTS, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -111,10 +126,12 @@ def main() -> None:
         "diagonal": f"DUIPI stochastic xi={args.xi:g}",
         "full": f"full-matrix UP stochastic xi={args.xi:g}",
     }
-    print(f"{'measurement':<32} {'seconds':>8} {'peak RSS MiB':>13}  {'target':<17} notes")
+    print(
+        f"{'measurement':<32} {'wall s':>8} {'CPU s':>8} {'peak RSS MiB':>13}  {'target':<17} notes"
+    )
     passthrough = [
-        f"--{k}={getattr(args, k)}"
-        for k in ("side", "dims", "actions", "transitions", "xi", "seed")
+        f"--{k.replace('_', '-')}={getattr(args, k)}"
+        for k in ("side", "dims", "actions", "transitions", "xi", "seed", "max_iter")
     ]
     for what in args.only:
         proc = subprocess.run(
@@ -127,13 +144,17 @@ def main() -> None:
             print(f"{names[what]:<32} failed: {proc.stderr.strip().splitlines()[-1:]}")
             continue
         fig = json.loads(proc.stdout.strip().splitlines()[-1])
+        if "nit" in fig:
+            fig["cpu_s_per_iter"] = fig["cpu_seconds"] / max(int(fig["nit"]), 1)
+        keys = ("nit", "cpu_s_per_iter", "converged", "stochastic_states", "mean_v", "nnz")
         notes = " ".join(
-            f"{k}={fig[k]}"
-            for k in ("nit", "converged", "stochastic_states", "mean_v", "nnz")
+            f"{k}={fig[k]:.4g}" if isinstance(fig[k], float) else f"{k}={fig[k]}"
+            for k in keys
             if k in fig
         )
         print(
-            f"{names[what]:<32} {fig['seconds']:8.3f} {fig['peak_rss_mib']:13.0f}  "
+            f"{names[what]:<32} {fig['seconds']:8.3f} {fig['cpu_seconds']:8.3f} "
+            f"{fig['peak_rss_mib']:13.0f}  "
             f"{targets[what]:<17} {notes}"
         )
         if "message" in fig and not fig.get("converged"):

@@ -81,7 +81,7 @@ def main() -> None:
     )
     header = (
         f"{'domain':<10} {'method':<15} {'parameters':<32} {'ours (mean ± s.e.)':>20} "
-        f"{'n':>5}  {'paper':>20}  {'s/trial':>8} {'unconverged solves':>19}"
+        f"{'n':>5}  {'paper':>20}  {'CPU s/trial':>11} {'unconverged solves':>19}"
     )
     print(header)
     for domain in args.domains:
@@ -102,12 +102,12 @@ def main() -> None:
             )
             mean, se = mean_se([r.total_reward for r in results])
             big = domain == "riverswim"
-            per_trial = sum(r.seconds for r in results) / len(results)
+            per_trial = sum(r.cpu_seconds for r in results) / len(results)
             unconverged = sum(r.not_converged for r in results)
             par = ", ".join(f"{k}={v:g}" for k, v in params.items())
             print(
                 f"{domain:<10} {LABELS[method]:<15} {par:<32} {_fmt(mean, se, big):>20} "
-                f"{len(results):>5}  {_fmt(paper_mean, paper_se, big):>20}  {per_trial:8.2f} "
+                f"{len(results):>5}  {_fmt(paper_mean, paper_se, big):>20}  {per_trial:11.2f} "
                 f"{unconverged:>19}",
                 flush=True,
             )

@@ -1,7 +1,8 @@
 """The paper's Table 3: wall time of the 5000-step online RiverSwim loop per method.
 
 One trial per method of the Table 2 loop (``_online.py``: re-fit and re-solve after every
-observation, γ = 0.95, the Table 2 parameters), timed end to end, beside the paper's Table 3
+observation, γ = 0.95, the Table 2 parameters), timed end to end (wall and process CPU time; the
+machine is shared, so CPU time is the steadier figure), beside the paper's Table 3
 (one core of a Core 2 Quad Q9550) and our targets. R-Max and MBIE-EB are printed as the
 baseline of the same loop without uncertainty propagation. ``--profile METHOD`` prints the
 top of a cProfile of that method's run (where the time goes).
@@ -50,8 +51,8 @@ def main() -> None:
     print_environment("table3: wall time of the online RiverSwim loop (paper Table 3)")
     print(f"# steps={args.steps}, gamma={GAMMA}, best of {args.repeats}, seed={args.seed}")
     print(
-        f"{'method':<15} {'parameters':<32} {'ours s':>8} {'paper s':>8} {'target s':>9} "
-        f"{'ms/step':>8} {'reward':>10} {'unconverged':>12}"
+        f"{'method':<15} {'parameters':<32} {'wall s':>8} {'CPU s':>8} {'paper s':>8} "
+        f"{'target s':>9} {'CPU ms/step':>11} {'reward':>10} {'unconverged':>12}"
     )
     for method in args.methods:
         params = _params(method, args.qm_max_sweeps)
@@ -60,13 +61,13 @@ def main() -> None:
             run_trial("riverswim", spec, steps=args.steps, gamma=GAMMA, seed=args.seed, trial=i)
             for i in range(args.repeats)
         ]
-        best = min(runs, key=lambda r: r.seconds)
+        best = min(runs, key=lambda r: r.cpu_seconds)
         par = ", ".join(f"{k}={v:g}" for k, v in params.items())
         paper = f"{PAPER_SECONDS[method]:8.0f}" if method in PAPER_SECONDS else f"{'-':>8}"
         target = f"{TARGET_SECONDS[method]:9.1f}" if method in TARGET_SECONDS else f"{'-':>9}"
         print(
-            f"{LABELS[method]:<15} {par:<32} {best.seconds:8.2f} {paper} {target} "
-            f"{1e3 * best.seconds / args.steps:8.3f} {best.total_reward:10.0f} "
+            f"{LABELS[method]:<15} {par:<32} {best.seconds:8.2f} {best.cpu_seconds:8.2f} {paper} "
+            f"{target} {1e3 * best.cpu_seconds / args.steps:11.3f} {best.total_reward:10.0f} "
             f"{best.not_converged:>12}",
             flush=True,
         )
