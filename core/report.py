@@ -29,9 +29,6 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    SerializationInfo,
-    SerializerFunctionWrapHandler,
-    field_serializer,
 )
 
 from core.errors import SpecError
@@ -235,21 +232,6 @@ class Report(_Model):
     solutions: list[Solution] = Field(description="One solution per ξ, in the order given.")
     curve: list[CurvePoint] = Field(description="Percentile performance per ξ (Fig. 2).")
     warnings: list[ReportWarning] = Field(description="Warnings about data and model.")
-
-    # No return annotation on purpose: pydantic takes the serialization schema of a wrap
-    # serializer from it, and without one the OpenAPI document keeps PipelineSpec's schema.
-    @field_serializer("spec", mode="wrap")
-    def _resolved_spec(  # type: ignore[no-untyped-def]
-        self, spec: PipelineSpec, handler: SerializerFunctionWrapHandler, info: SerializationInfo
-    ):
-        """Grid, estimator and solve with every default filled; the log as it was given.
-
-        The log spec's CSV and MCAP options exclude each other even at their defaults, so a
-        dump with defaults would not validate again; its set keys are the whole story.
-        """
-        data = handler(spec)
-        data["log"] = spec.log.model_dump(mode=info.mode, exclude_unset=True)
-        return data
 
     def solution(self, xi: float | None = None) -> Solution:
         """The solution for ``xi``; with ``None`` the only one.

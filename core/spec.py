@@ -311,11 +311,15 @@ class LogSpec(_Spec):
             raise ValueError("; ".join(problems))
         return self
 
+    def _is_set(self, name: str) -> bool:
+        """Whether an option differs from its default (a full dump of a spec validates again)."""
+        return bool(getattr(self, name) != type(self).model_fields[name].get_default())
+
     def _csv_problems(self) -> list[str]:
         problems = [
             f"{name} is an MCAP option; this log is csv"
             for name in ("topic", "align", "record_size_limit")
-            if name in self.model_fields_set
+            if self._is_set(name)
         ]
         if self.delimiter == self.decimal:
             problems.append(f"delimiter and decimal must differ, got {self.delimiter!r} for both")
@@ -333,7 +337,7 @@ class LogSpec(_Spec):
         problems = [
             f"{name} is a CSV option; this log is mcap"
             for name in ("delimiter", "decimal", "header", "columns")
-            if name in self.model_fields_set
+            if self._is_set(name)
         ]
         if self.topic is None:
             problems.append("topic is required for mcap logs")
@@ -721,7 +725,8 @@ class SolveSpec(_Spec):
         default="auto",
         description=(
             "How the reported σQ of the final policy is evaluated: 'full' covariance, "
-            "'diagonal' propagation, or 'auto' (as the method)."
+            "'diagonal' propagation, or 'auto' (full-matrix where the grid is small enough, "
+            "else diagonal; the report says which)."
         ),
         examples=["auto"],
     )
@@ -736,20 +741,13 @@ class SolveSpec(_Spec):
     def _check_xi_shape(cls, xi: Any) -> Any:
         """Give one clear message instead of one per union member for a malformed ξ."""
         is_number = isinstance(xi, int | float) and not isinstance(xi, bool)
-        if is_number:
-            return xi
-        if isinstance(xi, list) and xi:
-            bad = [v for v in xi if not isinstance(v, int | float) or isinstance(v, bool)]
-            if not bad:
-                return xi
-        msg = f"must be a number or a non-empty list of numbers, got {_short(xi)}"
-        raise ValueError(msg)
-
-    @field_validator("xi")
-    @classmethod
-    def _check_xi_finite(cls, xi: float | list[float]) -> float | list[float]:
-        """Require finite ξ values."""
-        values = xi if isinstance(xi, list) else [xi]
+        values = [xi] if is_number else xi if isinstance(xi, list) and xi else None
+        if values is None or any(
+            not isinstance(v, int | float) or isinstance(v, bool) for v in values
+        ):
+            msg = f"must be a number or a non-empty list of numbers, got {_short(xi)}"
+            raise ValueError(msg)
+        # Checked here, before the union: afterwards pydantic reports once per member.
         if not all(math.isfinite(v) for v in values):
             msg = f"must be finite, got {xi!r}"
             raise ValueError(msg)

@@ -346,3 +346,15 @@ def test_the_pipeline_schema_has_each_model_once():
     names = set(schema["$defs"])
     assert {"LogSpec", "GridSpec", "EstimatorSpec", "SolveSpec", "UniformDim", "EdgesBins"} <= names
     assert schema["properties"]["log"]["description"] == "How to read the log."
+
+
+@pytest.mark.parametrize(
+    "log",
+    [
+        {"format": "csv", "state": ["x"], "action": "u", "reward": "r"},
+        {"format": "mcap", "topic": "/plant", "state": ["x"], "action": "u", "reward": "r"},
+    ],
+)
+def test_a_full_dump_of_a_log_spec_validates_again(log: dict[str, object]) -> None:
+    spec = LogSpec.model_validate(log)
+    assert LogSpec.model_validate(spec.model_dump(mode="json")) == spec

@@ -248,9 +248,7 @@ def test_a_non_finite_xi_is_422(client: TestClient, model_id: str) -> None:
         "/v1/policies", content=raw, headers={"content-type": "application/json"}
     )
     body = problem(response, 422)
-    assert body["detail"] == (
-        "xi.float: must be a finite number, got nan; xi.list[float]: must be a list, got nan"
-    )
+    assert body["detail"] == "xi: must be finite, got nan"
 
 
 def test_a_policy_of_an_unknown_model_is_404(client: TestClient) -> None:
