@@ -6,7 +6,11 @@ distributed engine parallelises.
 
 Layout: a CSR-like structure over rows ``s * n_actions + a`` (shape ``(S*A,)``) and successor
 columns ``0 .. S``, where column ``S`` is the absorbing terminal state that a ``terminated``
-transition goes to. ``count``, ``reward_sum`` and ``reward_sumsq`` share one sparsity pattern.
+transition goes to. ``count``, ``reward_sum`` and ``reward_m2`` share one sparsity pattern.
+
+Rewards are kept as sums and sums of squared deviations from each entry's mean (merged with
+Chan's formula), not as raw sums of squares: a plant reward of 1000 ± 0.001 would lose its
+spread to cancellation in ``Σr² − (Σr)²/n``.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ class TransitionCounts:
         indices: Shape ``(nnz,)``; successor of each entry, in ``[0, S]`` and sorted per row.
         count: Shape ``(nnz,)``; number of observed transitions (float, integral values).
         reward_sum: Shape ``(nnz,)``; sum of the rewards of those transitions.
-        reward_sumsq: Shape ``(nnz,)``; sum of their squares.
+        reward_m2: Shape ``(nnz,)``; sum of squared deviations of those rewards from their mean.
     """
 
     n_states: int
@@ -41,7 +45,7 @@ class TransitionCounts:
     indices: NDArray[np.int64]
     count: NDArray[np.float64]
     reward_sum: NDArray[np.float64]
-    reward_sumsq: NDArray[np.float64]
+    reward_m2: NDArray[np.float64]
 
     @property
     def terminal(self) -> int:
@@ -137,7 +141,9 @@ class TransitionCounts:
         if not np.all(np.isfinite(r)):
             msg = "reward must be finite"
             raise ValueError(msg)
-        return cls._reduce(n_states, n_actions, s * n_actions + a, ns, np.ones_like(r), r, r * r)
+        return cls._reduce(
+            n_states, n_actions, s * n_actions + a, ns, np.ones_like(r), r, np.zeros_like(r)
+        )
 
     def __add__(self, other: TransitionCounts) -> TransitionCounts:
         if (self.n_states, self.n_actions) != (other.n_states, other.n_actions):
@@ -154,7 +160,7 @@ class TransitionCounts:
             np.concatenate([self.indices, other.indices]),
             np.concatenate([self.count, other.count]),
             np.concatenate([self.reward_sum, other.reward_sum]),
-            np.concatenate([self.reward_sumsq, other.reward_sumsq]),
+            np.concatenate([self.reward_m2, other.reward_m2]),
         )
 
     def require_data(self) -> None:
@@ -172,7 +178,7 @@ class TransitionCounts:
         col: NDArray[np.int64],
         count: NDArray[np.float64],
         rsum: NDArray[np.float64],
-        rsq: NDArray[np.float64],
+        m2: NDArray[np.float64],
     ) -> TransitionCounts:
         n_pairs = n_states * n_actions
         key = row * (n_states + 1) + col
@@ -181,14 +187,19 @@ class TransitionCounts:
         out_row = uniq // (n_states + 1)
         indptr = np.zeros(n_pairs + 1, dtype=np.int64)
         np.cumsum(np.bincount(out_row, minlength=n_pairs), out=indptr[1:])
+        total = np.bincount(inverse, weights=count, minlength=n)
+        total_sum = np.bincount(inverse, weights=rsum, minlength=n)
+        # Chan et al.'s merge: M2 = Σ M2_i + Σ n_i (mean_i − mean)², every part positive.
+        deviation = rsum / count - (total_sum / total)[inverse]
+        total_m2 = np.bincount(inverse, weights=m2 + count * deviation * deviation, minlength=n)
         return cls(
             n_states,
             n_actions,
             indptr,
             (uniq % (n_states + 1)).astype(np.int64),
-            np.bincount(inverse, weights=count, minlength=n).astype(np.float64),
-            np.bincount(inverse, weights=rsum, minlength=n).astype(np.float64),
-            np.bincount(inverse, weights=rsq, minlength=n).astype(np.float64),
+            total.astype(np.float64),
+            total_sum.astype(np.float64),
+            total_m2.astype(np.float64),
         )
 
 

@@ -270,9 +270,7 @@ def reward_posterior(counts: TransitionCounts, rewards: RewardModel) -> RewardPo
     _check_reward_model(rewards)
     n = counts.count
     s1 = counts.reward_sum
-    # Sum of squared deviations from the group mean; clipped because the difference of the
-    # stored sums can round to a tiny negative number for (near-)constant rewards.
-    ss = np.maximum(counts.reward_sumsq - s1 * s1 / n, 0.0)
+    ss = counts.reward_m2  # sum of squared deviations from each group's mean
     if isinstance(rewards, NormalRewards):
         prior_precision = 1.0 / rewards.prior_sd**2
         noise_precision = 1.0 / rewards.noise_sd**2
@@ -320,7 +318,8 @@ def _sample_mean_variances(
     total_sum = float(counts.reward_sum.sum())
     background_mean = total_sum / total_n
     if total_n >= 2:
-        total_ss = max(float(counts.reward_sumsq.sum()) - total_sum * total_sum / total_n, 0.0)
+        between = counts.reward_sum / n - background_mean
+        total_ss = float(ss.sum() + (n * between * between).sum())
         background_var = total_ss / (total_n - 1.0)
     else:
         background_var = 0.0

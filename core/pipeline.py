@@ -130,7 +130,7 @@ class FittedModel:
             "counts.indices": c.indices,
             "counts.count": c.count,
             "counts.reward_sum": c.reward_sum,
-            "counts.reward_sumsq": c.reward_sumsq,
+            "counts.reward_m2": c.reward_m2,
             "episodes.start_cell": e.start_cell,
             "episodes.terminated": e.terminated,
             "episodes.held_out": e.held_out,
@@ -177,7 +177,7 @@ class FittedModel:
                 np.asarray(arrays["counts.indices"], dtype=np.int64),
                 np.asarray(arrays["counts.count"], dtype=np.float64),
                 np.asarray(arrays["counts.reward_sum"], dtype=np.float64),
-                np.asarray(arrays["counts.reward_sumsq"], dtype=np.float64),
+                np.asarray(arrays["counts.reward_m2"], dtype=np.float64),
             )
             episodes = Episodes(
                 np.asarray(arrays["episodes.start_cell"], dtype=np.int64),

@@ -22,7 +22,7 @@ def test_counts_group_transitions_by_state_action_and_successor() -> None:
     np.testing.assert_array_equal(c.indices, [1, 2, 0])  # 2 is the terminal state
     np.testing.assert_array_equal(c.count, [2, 1, 1])
     np.testing.assert_allclose(c.reward_sum, [3, 4, 3])
-    np.testing.assert_allclose(c.reward_sumsq, [5, 16, 9])
+    np.testing.assert_allclose(c.reward_m2, [0.5, 0, 0])
     np.testing.assert_array_equal(c.pair_counts(), [0, 3, 1, 0])
     assert c.has_terminal
     assert c.n_transitions == 4
@@ -53,7 +53,7 @@ def test_counts_of_chunks_add_up_to_counts_of_the_whole() -> None:
     np.testing.assert_array_equal(total.indices, whole.indices)
     np.testing.assert_array_equal(total.count, whole.count)
     np.testing.assert_allclose(total.reward_sum, whole.reward_sum, rtol=1e-12)
-    np.testing.assert_allclose(total.reward_sumsq, whole.reward_sumsq, rtol=1e-12)
+    np.testing.assert_allclose(total.reward_m2, whole.reward_m2, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -69,3 +69,24 @@ def test_counts_reject_out_of_range_input(kwargs: dict[str, list[float]], messag
     args.update(kwargs)
     with pytest.raises(ValueError, match=f"^{__import__('re').escape(message)}$"):
         TransitionCounts.from_transitions(**args, n_states=2, n_actions=2)  # type: ignore[arg-type]
+
+
+def test_reward_spread_survives_a_large_offset() -> None:
+    rng = np.random.default_rng(1)
+    r = 1e6 + 1e-3 * rng.normal(size=10_000)
+    parts = [
+        TransitionCounts.from_transitions(
+            np.zeros(1000, dtype=int),
+            np.zeros(1000, dtype=int),
+            np.zeros(1000, dtype=int),
+            r[i : i + 1000],
+            np.zeros(1000, dtype=bool),
+            n_states=1,
+            n_actions=1,
+        )
+        for i in range(0, r.size, 1000)
+    ]
+    total = sum(parts[1:], parts[0])
+    # An independent two-pass variance of the raw rewards.
+    # (Σr² − (Σr)²/n would be off by O(1) here: Σr² ≈ 1e16 carries an absolute error near 1.)
+    np.testing.assert_allclose(total.reward_m2[0], ((r - r.mean()) ** 2).sum(), rtol=1e-6)

@@ -100,7 +100,7 @@ def test_chunked_tally_equals_the_whole_even_when_episodes_span_chunks() -> None
     for name in ("indptr", "indices", "count"):
         np.testing.assert_array_equal(getattr(parts.counts, name), getattr(whole.counts, name))
     np.testing.assert_allclose(parts.counts.reward_sum, whole.counts.reward_sum, rtol=1e-12)
-    np.testing.assert_allclose(parts.counts.reward_sumsq, whole.counts.reward_sumsq, rtol=1e-12)
+    np.testing.assert_allclose(parts.counts.reward_m2, whole.counts.reward_m2, rtol=1e-12)
     for name in ("start_cell", "terminated", "reward_indptr", "rewards"):
         np.testing.assert_array_equal(getattr(parts.episodes, name), getattr(whole.episodes, name))
     assert (parts.dropped, parts.clipped_rows) == (whole.dropped, whole.clipped_rows)
