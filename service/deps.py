@@ -1,4 +1,8 @@
-"""``Annotated`` dependency aliases for the route handlers (state set up by ``create_app``)."""
+"""``Annotated`` dependency aliases for the route handlers (state set up by ``create_app``).
+
+The accessors are ``async`` so that FastAPI calls them on the event loop instead of sending
+each one through its thread pool.
+"""
 
 from __future__ import annotations
 
@@ -14,17 +18,17 @@ from service.store import Store
 __all__ = ["ExecutorDep", "Page", "PageDep", "SettingsDep", "StoreDep"]
 
 
-def _store(request: Request) -> Store:
+async def _store(request: Request) -> Store:
     store: Store = request.app.state.store
     return store
 
 
-def _settings(request: Request) -> Settings:
+async def _settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def _executor(request: Request) -> JobExecutor:
+async def _executor(request: Request) -> JobExecutor:
     executor: JobExecutor = request.app.state.executor
     return executor
 

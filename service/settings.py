@@ -56,6 +56,13 @@ class Settings(BaseSettings):
         default=1_000_000, gt=0, description="Largest grid (number of cells) a model may have."
     )
     workers: int = Field(default=2, gt=0, description="Jobs that run at the same time.")
+    access_log: bool = Field(
+        default=False,
+        description=(
+            "Log one line per request. Off by default: it costs a noticeable share of an act "
+            "request's CPU time, and /metrics already counts requests and latencies."
+        ),
+    )
     executor: Literal["process", "thread"] = Field(
         default="process",
         description=(

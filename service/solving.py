@@ -7,7 +7,7 @@ from pathlib import Path
 
 from core.errors import SpecError
 from core.grid import Grid
-from core.pipeline import act
+from core.pipeline import PolicyLookup
 from core.report import Report, policy_table
 from core.spec import LogSpec, StatesStart
 from service import catalog
@@ -62,6 +62,12 @@ def _grid(data_dir: Path, model_id: str) -> Grid:
     return load_grid(data_dir, model_id)
 
 
+@functools.lru_cache(maxsize=32)
+def _lookup(data_dir: Path, policy_id: str, model_id: str, xi: float | None) -> PolicyLookup:
+    # The arrays of one solution: act then costs a grid lookup, not a walk over the cells.
+    return PolicyLookup.from_report(_report(data_dir, policy_id), _grid(data_dir, model_id), xi=xi)
+
+
 def _ready(store: Store, policy_id: str) -> ResourceRow:
     """The policy if solved; 409 while its job runs (with Retry-After) or after it failed."""
     row = catalog.require(store, "policy", policy_id)
@@ -103,8 +109,8 @@ def policy_csv(store: Store, data_dir: Path, policy_id: str) -> str:
 def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:
     """What the policy suggests for each state of the request."""
     row = _ready(store, policy_id)
-    report = _report(data_dir, policy_id)
-    grid = _grid(data_dir, row.request["model_id"])
+    lookup = _lookup(data_dir, policy_id, row.request["model_id"], body.xi)
+    grid = lookup.grid
     vectors = body.vectors()
     widths = sorted({len(v) for v in vectors})
     if widths != [len(grid.dims)]:
@@ -113,6 +119,6 @@ def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActReques
             f"{grid.names!r}), got lengths {widths!r}"
         )
         raise SpecError(msg, expected=len(grid.dims), found=widths)
-    results = act(report, grid, vectors, xi=body.xi)
+    results = lookup.lookup(vectors)
     data = [ActResult(state=v, **r) for v, r in zip(vectors, results, strict=True)]
     return ActionsPublic(data=data, count=len(data))

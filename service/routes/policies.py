@@ -89,10 +89,13 @@ def get_policy_table(
 
 
 @router.post("/{policy_id}/act", response_model=ActionsPublic, responses=_NOT_READY)
-def act_on_states(
+async def act_on_states(
     policy_id: str, body: ActRequest, store: StoreDep, settings: SettingsDep
 ) -> ActionsPublic:
     """Look states up in the policy: cell, π, suggested action, Q, σQ and Q − ξσQ."""
+    # Async on purpose: plant tooling calls act in a tight loop, and a sync handler costs a
+    # thread-pool hop per request. The work is a cached array lookup plus one indexed SQLite
+    # read, short enough to run on the event loop.
     return solving.policy_actions(store, settings.data_dir, policy_id, body)
 
 
