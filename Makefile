@@ -24,6 +24,6 @@ typecheck: $(BIN)/sigmaq
 	$(BIN)/mypy
 
 unit: $(BIN)/sigmaq
-	$(BIN)/pytest -n 2 -q
+	$(BIN)/pytest -n 2 --dist loadfile -q
 
 test: lint typecheck unit
