@@ -19,6 +19,11 @@ Both solve the same problem: the solvers' default action mask (supported pairs) 
 both explicitly, and DUIPI reports its own (diagonal) evaluation, as full-matrix evaluation
 of 5·10⁵ pairs is out of reach by design.
 
+DUIPI runs in a forked child (it inherits the estimate) and prints its progress, one line per
+outer iteration (a policy evaluation); a solve still running after ``--duipi-timeout``
+seconds is stopped and reported as such, and ``--max-iter`` caps its iterations, so that the
+script always ends with figures.
+
 Run from the repository root (``--transitions``, ``--side``, ``--dims`` scale it down)::
 
     .venv/bin/python bench/large.py [--transitions 10000000] [--side 10] [--dims 5]
@@ -27,9 +32,14 @@ Run from the repository root (``--transitions``, ``--side``, ``--dims`` scale it
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import resource
 import sys
+import time
+from multiprocessing.queues import Queue
 from pathlib import Path
+from queue import Empty
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -38,7 +48,7 @@ import numpy as np
 from bench._common import print_environment, timed, timed2
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
-from core import TransitionCounts
+from core import Estimate, TransitionCounts
 from core.estimators import DirichletTransitions, MeanRewards, fit
 from core.solvers import solve
 
@@ -72,6 +82,72 @@ def _count(
     return counts, t_one, t_stream, same
 
 
+def _duipi_child(
+    est: Estimate, mask: np.ndarray, xi: float, max_iter: int | None, out: Queue
+) -> None:
+    c0, t0 = time.process_time(), time.perf_counter()
+
+    def progress(it: int, residual: float) -> None:
+        print(
+            f"#   DUIPI xi={xi:g} iteration {it}: residual {residual:.3g}, "
+            f"{time.perf_counter() - t0:.1f} s",
+            flush=True,
+        )
+
+    res = solve(
+        est,
+        xi=xi,
+        gamma=GAMMA,
+        method="diagonal",
+        policy="deterministic",
+        tol=TOL,
+        allowed=mask,
+        report_evaluation="diagonal",
+        max_iter=max_iter,
+        callback=progress,
+    )
+    out.put(
+        {
+            "wall": time.perf_counter() - t0,
+            "cpu": time.process_time() - c0,
+            "nit": res.nit,
+            "message": res.message,
+            "q": np.asarray(res.q),
+            "action": np.asarray(res.policy).argmax(axis=1),
+        }
+    )
+
+
+def _duipi_in_child(
+    est: Estimate, mask: np.ndarray, xi: float, max_iter: int | None, timeout: float
+) -> tuple[dict[str, Any] | None, float, float]:
+    """DUIPI in a forked child (it inherits the estimate), stopped after ``timeout`` seconds.
+
+    Returns the child's figures (None if it was stopped), its wall time and its CPU time (the
+    elapsed wall time and NaN when stopped).
+    """
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    t0 = time.perf_counter()
+    proc = ctx.Process(target=_duipi_child, args=(est, mask, xi, max_iter, queue))
+    proc.start()
+    try:
+        fig = queue.get(timeout=timeout)
+    except Empty:
+        fig = None
+    proc.terminate()
+    proc.join()
+    if fig is None:
+        return None, time.perf_counter() - t0, float("nan")
+    return fig, fig["wall"], fig["cpu"]
+
+
+def _note(fig: dict[str, Any] | None, timeout: float) -> str:
+    if fig is None:
+        return f"stopped after {timeout:g} s without a result"
+    return f"nit={fig['nit']} {fig['message']}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--transitions", type=float, default=1e7)
@@ -80,6 +156,15 @@ def main() -> None:
     ap.add_argument("--actions", type=int, default=5)
     ap.add_argument("--chunk", type=int, default=1_000_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--duipi-timeout", type=float, default=300.0, help="seconds before a DUIPI solve is stopped"
+    )
+    ap.add_argument(
+        "--max-iter",
+        type=int,
+        default=None,
+        help="cap on DUIPI's outer iterations (default: solver's)",
+    )
     args = ap.parse_args()
     n = int(args.transitions)
     plant = PlantGrid(args.side, args.dims, args.actions)
@@ -109,22 +194,11 @@ def main() -> None:
         )
     )
 
-    def duipi(xi: float):
-        return solve(
-            est,
-            xi=xi,
-            gamma=GAMMA,
-            method="diagonal",
-            policy="deterministic",
-            tol=TOL,
-            allowed=mask,
-            report_evaluation="diagonal",
-        )
-
-    d0, t_d0, c_d0 = timed2(lambda: duipi(0.0))
-    d1, t_d1, c_d1 = timed2(lambda: duipi(1.0))
-    dq = float(np.max(np.abs(np.asarray(d0.q) - vi.q)))
-    dpi = int(np.sum(np.asarray(d0.policy).argmax(axis=1) != vi.q.argmax(axis=1)))
+    d0, t_d0, c_d0 = _duipi_in_child(est, mask, 0.0, args.max_iter, args.duipi_timeout)
+    d1, t_d1, c_d1 = _duipi_in_child(est, mask, 1.0, args.max_iter, args.duipi_timeout)
+    dq = float(np.max(np.abs(d0["q"] - vi.q))) if d0 else float("nan")
+    vi_action = np.where(mask, vi.q, -np.inf).argmax(axis=1)
+    dpi = int(np.sum(d0["action"] != vi_action)) if d0 else -1
 
     rows = [
         ("generate transitions (not a target)", t_gen, None, "", ""),
@@ -132,16 +206,16 @@ def main() -> None:
         (f"count: streamed, chunks of {args.chunk}", t_stream, None, "", f"same counts: {same}"),
         ("fit Dirichlet(alpha=1/S) + mean rewards", t_fit, c_fit, "", ""),
         ("plain sparse value iteration (baseline)", t_vi, c_vi, "", f"sweeps={vi.nit}"),
-        ("DUIPI xi=0", t_d0, c_d0, "<= 30 s", f"nit={d0.nit} converged={d0.converged}"),
-        ("DUIPI xi=1", t_d1, c_d1, "<= 30 s", f"nit={d1.nit} converged={d1.converged}"),
+        ("DUIPI xi=0", t_d0, c_d0, "<= 30 s", _note(d0, args.duipi_timeout)),
+        ("DUIPI xi=1", t_d1, c_d1, "<= 30 s", _note(d1, args.duipi_timeout)),
     ]
     print(f"{'step':<44} {'wall s':>8} {'CPU s':>8}  {'target':<9} notes")
     for name, sec, cpu, target, note in rows:
-        cpu_s = f"{cpu:8.2f}" if cpu is not None else f"{'':8}"
+        cpu_s = f"{cpu:8.2f}" if cpu is not None and cpu == cpu else f"{'':8}"
         print(f"{name:<44} {sec:8.2f} {cpu_s}  {target:<9} {note}")
     print(
         f"DUIPI(xi=0) / value iteration: wall {t_d0 / t_vi:.2f}, CPU {c_d0 / c_vi:.2f} "
-        "(target <= 1.5)"
+        "(target <= 1.5; a lower bound when DUIPI was stopped)"
     )
     print(f"max |Q_DUIPI(xi=0) - Q_VI| = {dq:.3g}; states whose greedy action differs: {dpi}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
