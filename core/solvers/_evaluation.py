@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
@@ -96,7 +97,7 @@ def full_values(
     s = prep.n_states
     r_pi = prep.per_state(pi * est.r_mean)
     if not need_sigma:
-        v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, None)
+        v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
     a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
@@ -159,25 +160,27 @@ def _solve_policy_system(
     weight: NDArray[np.float64],
     factor: float,
     rhs: NDArray[np.float64],
-    guess: NDArray[np.float64] | None,
 ) -> NDArray[np.float64]:
-    """Solve ``(I − factor · Σ_a weight·op) x = rhs`` over the S non-terminal states."""
+    """Solve ``(I − factor · Σ_a weight·op) x = rhs`` over the S non-terminal states.
+
+    Small problems: dense LAPACK. Large ones: the matrix is ``A₀ − factor·u cᵀ`` with
+    ``A₀ = I − factor·sparse`` an M-matrix; a sparse LU of ``A₀`` (SuperLU, COLAMD order)
+    and Sherman–Morrison for the rank-one part of a Dirichlet prior give the exact solution.
+    Measured on 10⁵ states with 7·10⁵ stored entries: LU 0.12 s, against 4.4 s for value
+    iteration (536 sweeps to 1e-12) and 6–37 s for BiCGSTAB / GMRES / LGMRES, whose
+    convergence suffers from the slow mixing of plant-like chains.
+    """
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
         return np.asarray(np.linalg.solve(a_mat, rhs))
     sparse, u, c = prep.sparse_policy_matrix(op, weight)
-
-    def matvec(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        x = np.ravel(x)
-        return np.asarray(x - factor * (sparse @ x + u * (c @ x)))
-
-    lin = spla.LinearOperator((s, s), matvec=matvec, dtype=np.float64)
-    scale = max(float(np.max(np.abs(rhs), initial=0.0)), 1e-300)
-    # GMRES on I − γP_π (spectrum in the disc |z − 1| ≤ γ) reaches 1e-13 of the right-hand
-    # side in far fewer O(nnz) products than the O(log tol / log γ) sweeps of value iteration.
-    x, _ = spla.gmres(lin, rhs, x0=guess, rtol=0.0, atol=1e-13 * scale, restart=60, maxiter=200)
-    return np.asarray(x, dtype=np.float64)
+    lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
+    x = np.asarray(lu.solve(rhs), dtype=np.float64)
+    if np.any(u):
+        a0_u = np.asarray(lu.solve(u), dtype=np.float64)
+        x = x + a0_u * (factor * float(c @ x) / (1.0 - factor * float(c @ a0_u)))
+    return x
 
 
 def diagonal_values(
@@ -187,16 +190,15 @@ def diagonal_values(
     *,
     start: NDArray[np.float64] | None = None,
     need_sigma: bool = True,
-    guess: NDArray[np.float64] | None = None,
 ) -> Values:
     """DUIPI evaluation of the flat policy ``pi``: the fixed point of eqs. 26–30.
 
     Cost: two linear solves with ``S×S`` sparse-plus-rank-one matrices (dense LAPACK up to
-    ``DENSE_SOLVE_MAX_STATES`` states, GMRES beyond), O(nnz + S·A) per product.
+    ``DENSE_SOLVE_MAX_STATES`` states, sparse LU beyond) and O(nnz + S·A) products.
     """
     est = prep.estimate
     r_pi = prep.per_state(pi * est.r_mean)
-    v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, guess)
+    v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi)
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     if not need_sigma:
         return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
@@ -204,7 +206,7 @@ def diagonal_values(
     # Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0; clip the rounding as in the full evaluation.
     u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2), 0.0)
     u = u + est.p2_var_r
-    var_v = _solve_policy_system(prep, prep.P2, pi**2, gamma**2, prep.per_state(pi**2 * u), None)
+    var_v = _solve_policy_system(prep, prep.P2, pi**2, gamma**2, prep.per_state(pi**2 * u))
     var_v = np.maximum(var_v, 0.0)
     var_q = u + gamma**2 * prep.P2.matvec(prep.extend(var_v))
     start_var = 0.0 if start is None else float(start**2 @ var_v)

@@ -22,9 +22,9 @@ from core.estimate import Estimate, SparseRankOne
 __all__ = ["DENSE_SOLVE_MAX_STATES", "Prepared", "prepare"]
 
 # Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (a few
-# µs at RiverSwim's size, where building a scipy operator would dominate); beyond it GMRES
-# on the sparse-plus-rank-one matrix wins: at S = 1296 with 2·10³ stored entries one DUIPI
-# evaluation takes 0.04 s against 1 s for the two dense O(S³) solves.
+# µs at RiverSwim's size, where building scipy objects would dominate); beyond it a sparse
+# LU wins: at S = 1296 with 2·10³ stored entries the two dense O(S³) solves of one DUIPI
+# evaluation take ~1 s.
 DENSE_SOLVE_MAX_STATES = 200
 
 # Up to this many stored entries a matrix-vector product is one numpy gather + bincount,

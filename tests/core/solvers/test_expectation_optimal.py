@@ -105,7 +105,7 @@ def _twin_actions(est: Estimate) -> Estimate:
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.5])
-def test_the_sparse_krylov_path_gives_the_dense_answer(
+def test_the_sparse_lu_path_gives_the_dense_answer(
     alpha: float, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     est = _random_estimate(9, alpha, n_states=20)
