@@ -21,7 +21,7 @@ Three schedules:
   with ``scipy.optimize.root`` (df-sane). The result is verified against the limit condition of the
   harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
   adjusts the support (drops actions driven negative, adds better ones) and otherwise falls
-  back to blocks of harmonic steps, each followed by a new Newton attempt.
+  back to blocks of harmonic steps, each followed by a new root-finding attempt.
 
 Several fixed points (NOTES item 4: for ξ < 0 several deterministic policies can be
 self-consistent). Algorithm 1 leaves the choice to its path: its first backups see short
@@ -60,9 +60,9 @@ __all__ = ["TIE_RTOL", "JointOutcome", "greedy", "run_joint"]
 # that are equal in exact arithmetic (ξ = 0 with duplicated actions, symmetric MDPs).
 TIE_RTOL = 1e-11
 
-# Harmonic steps between two Newton attempts of the fast schedule.
+# Harmonic steps between two root-finding attempts of the fast schedule.
 _HARMONIC_BLOCK = 40
-# Support corrections tried per Newton attempt before harmonic steps take over.
+# Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
 # The indifference equations are solved by the derivative-free spectral residual method
 # (scipy's df-sane), which needs the fewest policy evaluations of the root finders tried: on
@@ -325,7 +325,7 @@ def _harmonic(driver: _Driver, tol: float, first_qu: NDArray[np.float64]) -> Joi
 
 
 def _mix(driver: _Driver, tol: float, cycle: list[NDArray[np.int64]]) -> JointOutcome:
-    """The fast schedule after an oscillation: Newton on the indifference equations."""
+    """The fast schedule after an oscillation: root finding on the indifference equations."""
     n_actions = driver.shape[1]
     pi = np.mean([_one_hot(idx, n_actions) for idx in cycle], axis=0)
     support = pi > 0.0
@@ -335,7 +335,7 @@ def _mix(driver: _Driver, tol: float, cycle: list[NDArray[np.int64]]) -> JointOu
             found = _newton(driver, tol, pi, support)
             if found is not None:
                 return driver.outcome(found[0], found[1], Status.CONVERGED)
-            # Newton failed on this support: harmonic steps move π toward the limit and
+            # Root finding failed on this support: harmonic steps move π toward the limit and
             # record which actions are still chosen, which is the next support guess.
             hits = np.zeros(driver.shape, dtype=bool)
             for k in range(_HARMONIC_BLOCK):

@@ -43,7 +43,7 @@ _REPORTS = ("auto", "full", "diagonal")
 _SCHEDULES = ("auto", "fast", "harmonic")
 
 # Default budgets: policy evaluations for the fast and deterministic schedules (each is
-# exact, a handful suffice unless Newton has many unknowns), Λ steps for the harmonic one
+# exact, a handful suffice unless the mixing has many unknowns), Λ steps for the harmonic one
 # (1/t convergence, NOTES item 5), sweeps for DUIPI-QM.
 _DEFAULT_MAX_EVALUATIONS = 1000
 _DEFAULT_MAX_HARMONIC = 100_000
@@ -150,7 +150,7 @@ def solve(
     ``d0ᵀ Σ_a π Q_u``) and the "oscillating" status. ``policy="stochastic"`` runs the joint
     iteration of eqs. 17–18 to its fixed point, where every action with π > 0 has maximal
     Q_u. ``schedule`` chooses how: ``"fast"`` (= ``"auto"``) evaluates each policy exactly
-    and solves the indifference equations for the mixing probabilities by Newton;
+    and solves the indifference equations for the mixing probabilities (df-sane);
     ``"harmonic"`` is Algorithm 1's literal Λ schedule with step 1/t (converges like 1/t;
     ``max_iter`` counts its steps), kept to show that both reach the same point.
 
