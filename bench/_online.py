@@ -7,8 +7,8 @@ Agents:
 
 * :class:`RMax` (Brafman & Tennenholtz 2003, as the paper's §7 states it): a pair seen fewer
   than ``C`` times has ``Q = R_max / (1 − γ)``; the others use the maximum-likelihood model.
-* :class:`MBIEEB` (Strehl & Littman 2008): ``Q = R̂ + γ P̂ V + β / √n(s, a)``; unvisited pairs
-  get ``R_max / (1 − γ)`` (their optimistic initialisation). Rewards are used as the domains
+* :class:`MBIEEB` (Strehl & Littman 2008): ``Q = R̂ + γ P̂ V + β R_max / √n(s, a)``; unvisited
+  pairs get ``R_max / (1 − γ)`` (their optimistic initialisation). Rewards are used as the domains
   give them, and the bonus is ``β R_max / √n``: Strehl & Littman's analysis (and their β)
   assume rewards in [0, 1], so β is read in units of R_max (β = 0.01 is 100 reward units in
   RiverSwim, 0.01 in Trap where R_max = 1). With β in raw reward units, 0.01 is no bonus at
