@@ -11,7 +11,6 @@ import csv
 import io
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
 from typing import IO
 
 import numpy as np
@@ -20,6 +19,7 @@ import pyarrow.csv as pacsv
 
 from core.errors import LogReadError
 from core.logs._convert import FALSE, TRUE, RawBatch
+from core.logs._file import FileSource
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 
@@ -30,7 +30,7 @@ _MIN_BLOCK = 1 << 20
 _MAX_BLOCK = 2 << 20
 
 
-class CsvSource:
+class CsvSource(FileSource):
     """Reads a CSV log as :class:`RawBatch` objects of at most ``chunk_rows`` rows.
 
     Use as a context manager; :meth:`batches` may be called once.
@@ -43,39 +43,11 @@ class CsvSource:
     """
 
     def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
-        self.path = str(path)
+        super().__init__(path)
         self._spec = spec
         self._chunk_rows = chunk_rows
         self._stats = stats
-        self._file: IO[bytes] | None = None
         self._numeric: set[str] = set()
-        try:
-            self._file = open(path, "rb")  # noqa: SIM115  (closed by close())
-        except OSError as err:
-            msg = f"Cannot read {self.path}: {err.strerror or err}"
-            raise LogReadError(msg, file=self.path) from None
-
-    def __enter__(self) -> CsvSource:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    @property
-    def closed(self) -> bool:
-        """Whether the file has been closed."""
-        return self._file is None
-
-    def close(self) -> None:
-        """Close the file (idempotent)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
 
     def where(self, row: int, key: str) -> str:
         """Position text for error messages."""
@@ -84,12 +56,6 @@ class CsvSource:
     def expected(self, code: int, key: str) -> str | None:
         """CSV has no source-specific expectations."""
         return None
-
-    def _check_open(self) -> IO[bytes]:
-        if self._file is None:
-            msg = f"the reader of {self.path} is closed"
-            raise RuntimeError(msg)
-        return self._file
 
     def batches(self) -> Iterator[RawBatch]:
         """Yield the raw batches in file order."""

@@ -36,7 +36,6 @@ import struct
 from collections.abc import Callable, Iterator
 from io import BytesIO
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 import numpy as np
@@ -52,6 +51,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from core.errors import LogReadError
 from core.logs._convert import NOT_ALIGNED, UNALIGNED, RawBatch
+from core.logs._file import FileSource
 from core.logs._paths import compile_path, describe_failure, field_names, parse_path
 from core.logs.stats import LogStats
 from core.spec import LogSpec, split_reference
@@ -131,7 +131,7 @@ def _row_getter(
     return lambda message: tuple(g(message) for g in getters)
 
 
-class McapSource:
+class McapSource(FileSource):
     """Reads an MCAP log as :class:`RawBatch` objects of at most ``chunk_rows`` steps.
 
     Use as a context manager; :meth:`batches` may be called once. Message numbers in errors
@@ -145,7 +145,7 @@ class McapSource:
     """
 
     def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
-        self.path = str(path)
+        super().__init__(path)
         self._spec = spec
         self._chunk_rows = chunk_rows
         self._stats = stats
@@ -166,34 +166,6 @@ class McapSource:
         self._wanted: dict[int, _Topic] = {}
         self._protobuf = ProtobufDecoderFactory()
         self._ros2 = Ros2DecoderFactory()
-        self._file: IO[bytes] | None = None
-        try:
-            self._file = open(path, "rb")  # noqa: SIM115  (closed by close())
-        except OSError as err:
-            msg = f"Cannot read {self.path}: {err.strerror or err}"
-            raise LogReadError(msg, file=self.path) from None
-
-    def __enter__(self) -> McapSource:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    @property
-    def closed(self) -> bool:
-        """Whether the file has been closed."""
-        return self._file is None
-
-    def close(self) -> None:
-        """Close the file (idempotent)."""
-        if self._file is not None:
-            self._file.close()
-            self._file = None
 
     def where(self, row: int, key: str) -> str:
         """Position text for error messages."""
@@ -208,12 +180,6 @@ class McapSource:
             tolerance = self._spec.align.tolerance if self._spec.align else 0.0
             return f"a message on topic {topic!r} at most {tolerance} s before the step"
         return None
-
-    def _check_open(self) -> IO[bytes]:
-        if self._file is None:
-            msg = f"the reader of {self.path} is closed"
-            raise RuntimeError(msg)
-        return self._file
 
     # ----------------------------------------------------------------------------------------
     # Steps
