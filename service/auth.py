@@ -23,12 +23,15 @@ _bearer = HTTPBearer(auto_error=False, description="An API key as a bearer token
 _header = APIKeyHeader(name="X-API-Key", auto_error=False, description="An API key.")
 
 
-def require_api_key(
+async def require_api_key(
     request: Request,
     bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     header: Annotated[str | None, Depends(_header)],
 ) -> None:
     """Reject the request unless it carries one of the configured API keys.
+
+    Async although it awaits nothing: FastAPI runs a sync dependency in its thread pool, a
+    hop that costs more than the check itself on every request.
 
     Raises:
         Unauthorized: Keys are configured and none of the given ones matches.

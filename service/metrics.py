@@ -13,7 +13,6 @@ from collections.abc import Iterator
 from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest
 from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
-from starlette.requests import Request
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.store import Store
@@ -87,6 +86,6 @@ class MetricsMiddleware:
             route = scope.get("route")
             # The template (/v1/datasets/{dataset_id}), not the path, keeps label sets small.
             template = getattr(route, "path", None) or "unmatched"
-            method = Request(scope).method
+            method = scope["method"]
             self.metrics.requests.labels(method, template, str(status)).inc()
             self.metrics.latency.labels(method, template).observe(time.perf_counter() - start)

@@ -16,8 +16,9 @@ router = APIRouter(tags=["operations"])
 
 
 @router.get("/healthz", response_model=Health)
-def healthz(store: StoreDep) -> Health:
+async def healthz(store: StoreDep) -> Health:
     """Report that the service is up and its database answers."""
+    # Async: a one-row SQLite read is cheaper on the event loop than a thread-pool hop.
     return Health(status="ok", schema_version=store.schema_version())
 
 

@@ -91,12 +91,14 @@ def get_policy_table(
 @router.post("/{policy_id}/act", response_model=ActionsPublic, responses=_NOT_READY)
 async def act_on_states(
     policy_id: str, body: ActRequest, store: StoreDep, settings: SettingsDep
-) -> ActionsPublic:
+) -> Response:
     """Look states up in the policy: cell, π, suggested action, Q, σQ and Q − ξσQ."""
     # Async on purpose: plant tooling calls act in a tight loop, and a sync handler costs a
     # thread-pool hop per request. The work is a cached array lookup plus one indexed SQLite
-    # read, short enough to run on the event loop.
-    return solving.policy_actions(store, settings.data_dir, policy_id, body)
+    # read, short enough to run on the event loop. The model is serialised once, here:
+    # returning a Response skips FastAPI's second validation against response_model.
+    actions = solving.policy_actions(store, settings.data_dir, policy_id, body)
+    return Response(actions.model_dump_json(), media_type="application/json")
 
 
 @router.delete("/{policy_id}", status_code=status.HTTP_204_NO_CONTENT, responses=_NOT_FOUND)
