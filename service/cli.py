@@ -199,7 +199,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"sigmaq: error: {_one_line(error.message)}", file=err)
         return EXIT_BAD_INPUT
     except pydantic.ValidationError as error:
-        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
+        # A model-level check (the bind refusal) has an empty location: print the message only.
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc']))}: {e['msg']}" if e["loc"] else e["msg"]
+            for e in error.errors()
+        )
         print(f"sigmaq: error: invalid configuration: {problems}", file=err)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

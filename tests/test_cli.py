@@ -217,3 +217,15 @@ def test_serve_and_openapi_call_the_service_functions(
     assert out.read_text() == '{"openapi": "3.1.0"}\n'
     assert main(["openapi"]) == 0
     assert capsys.readouterr().out == '{"openapi": "3.1.0"}\n'
+
+
+def test_serve_refusing_a_public_bind_without_keys_says_why_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("SIGMAQ_API_KEYS", raising=False)
+    code = main(["serve", "--host", "0.0.0.0", "--data-dir", str(tmp_path)])
+    assert code == 2
+    assert capsys.readouterr().err == (
+        "sigmaq: error: invalid configuration: Value error, refusing to bind to '0.0.0.0' "
+        "without API keys: set SIGMAQ_API_KEYS (comma-separated) or bind to 127.0.0.1\n"
+    )
