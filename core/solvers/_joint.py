@@ -70,6 +70,15 @@ _SUPPORT_ATTEMPTS = 6
 # Newton–Krylov, 240 for Broyden's method (Anderson mixing did not converge); on Table 1
 # 12–19 per ξ against 16–44 for MINPACK's hybrid method with a finite-difference Jacobian.
 
+# A df-sane run ends early when its last ``_STALL_EVALUATIONS`` fixed-point residuals agree to
+# ``_STALL_RTOL`` (relative) and its supported equations are below ``_STALL_SOLVED`` times the
+# residual: the violation left is outside the support (see ``_solve_indifference``). Measured
+# on the plant grid: in the stalls the supported equations fall to 0.3–5 % of a residual
+# that repeats to three digits; while df-sane still makes progress they carry all of it.
+_STALL_EVALUATIONS = 3
+_STALL_RTOL = 0.01
+_STALL_SOLVED = 0.1
+
 Evaluator = Callable[[NDArray[np.float64], bool], Values]
 
 
@@ -362,7 +371,7 @@ def _newton(
 ) -> tuple[NDArray[np.float64], Values] | None:
     """Solve the indifference equations on ``support``; verify; adjust the support."""
     for _ in range(_SUPPORT_ATTEMPTS):
-        pi, values, qu = _solve_indifference(driver, pi0, support)
+        pi, values, qu = _solve_indifference(driver, tol, pi0, support)
         residual = fixed_point_residual(qu, pi, driver.allowed) + values.residual
         if residual <= tol and np.all(pi >= 0.0):
             return pi, values
@@ -389,8 +398,18 @@ def _newton(
     return None
 
 
+class _Stop(Exception):
+    """Raised inside the df-sane callback to end root finding at the current iterate."""
+
+    def __init__(self, pi: NDArray[np.float64], values: Values, qu: NDArray[np.float64]) -> None:
+        super().__init__("root finding stopped early")
+        self.pi = pi
+        self.values = values
+        self.qu = qu
+
+
 def _solve_indifference(
-    driver: _Driver, pi0: NDArray[np.float64], support: NDArray[np.bool_]
+    driver: _Driver, tol: float, pi0: NDArray[np.float64], support: NDArray[np.bool_]
 ) -> tuple[NDArray[np.float64], Values, NDArray[np.float64]]:
     """Root of ``Q_u(s, a) − Q_u(s, a_last) = 0`` over supported a of the mixed states.
 
@@ -418,16 +437,40 @@ def _solve_indifference(
         pi[np.nonzero(mixed)[0], last[mixed]] = rest[mixed]
         return pi
 
+    history: list[float] = []
+
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        _, qu, _ = driver.evaluate(build(x))
+        pi = build(x)
+        values, qu, residual = driver.evaluate(pi)
         # Sign: moving mass toward an action raises its σQ (its value now depends on itself,
         # section 4), so Q_u(a) − Q_u(last) falls as π(a) grows. df-sane steps along −F and
         # converges fastest when the Jacobian looks like a positive multiple of I, hence the
         # residual Q_u(last) − Q_u(a): a step then moves mass toward the better action, like Λ.
-        return np.asarray(qu[free_s, last[free_s]] - qu[free_s, free_a])
+        f = np.asarray(qu[free_s, last[free_s]] - qu[free_s, free_a])
+        # Two early ends, both decided by the caller's verification and support update:
+        # the first iterate that passes the verification of ``_newton`` is the answer
+        # (df-sane's own rule, fatol on the supported equations, would spend evaluations
+        # below ``tol`` and one more to re-evaluate its solution); and once the supported
+        # equations are nearly solved while the fixed-point residual stays put, the rest of
+        # the violation lies outside this support (a better unsupported action, π < 0), which
+        # no df-sane step can remove. On the 1296-state plant grid at ξ = 2 the stalls cost
+        # 13 evaluations per wrong support.
+        history.append(residual)
+        settled = (
+            len(history) >= _STALL_EVALUATIONS
+            and np.ptp(history[-_STALL_EVALUATIONS:]) <= _STALL_RTOL * residual
+        )
+        if (residual <= tol and np.all(pi >= 0.0)) or (
+            settled and np.max(np.abs(f), initial=0.0) <= _STALL_SOLVED * residual
+        ):
+            raise _Stop(pi, values, qu)
+        return f
 
     if x0.size:
-        sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12})
+        try:
+            sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12})
+        except _Stop as found:
+            return found.pi, found.values, found.qu
         x = np.asarray(sol.x, dtype=np.float64)
     else:
         x = x0
