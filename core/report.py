@@ -258,7 +258,8 @@ def policy_table(report: Report) -> str:
 
     Columns: ``xi``, ``cell``, per dimension ``<name>.index``, ``<name>.low``,
     ``<name>.high``, ``visits``, per action ``p[<value>]`` and ``q_u[<value>]``,
-    ``action`` (the suggested action's logged value) and ``action_q_u``.
+    ``action`` (the suggested action's index, as in the JSON table), ``action_value`` (its
+    logged value) and ``action_q_u``.
     """
     names = [d.name for d in report.dims]
     labels = [_action_label(a) for a in report.actions]
@@ -266,7 +267,7 @@ def policy_table(report: Report) -> str:
     for n in names:
         header += [f"{n}.index", f"{n}.low", f"{n}.high"]
     header += ["visits", *(f"p[{x}]" for x in labels), *(f"q_u[{x}]" for x in labels)]
-    header += ["action", "action_q_u"]
+    header += ["action", "action_value", "action_q_u"]
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(header)
@@ -276,7 +277,7 @@ def policy_table(report: Report) -> str:
             for i, (lo, hi) in zip(c.index, c.bounds, strict=True):
                 row += [i, repr(lo), repr(hi)]
             row += [c.visits, *map(repr, c.probs), *map(repr, c.q_u)]
-            row += [labels[c.action], repr(c.q_u[c.action])]
+            row += [c.action, labels[c.action], repr(c.q_u[c.action])]
             writer.writerow(row)
     return out.getvalue()
 

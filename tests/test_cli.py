@@ -68,11 +68,12 @@ def test_a_xi_sweep_from_the_command_line_writes_the_curve_and_the_table(tmp_pat
         p = [float(row["p[1]"]), float(row["p[2]"])]
         assert sum(p) == pytest.approx(1.0)
         suggested = "1" if p[0] >= p[1] else "2"
-        assert row["action"] == suggested
+        assert row["action_value"] == suggested
+        assert row["action"] == str(int(suggested) - 1)
         assert float(row["action_q_u"]) == float(row[f"q_u[{suggested}]"])
     # Table 1, row ξ = −3: state 1 switches to action 2, state 2 keeps action 1.
     last = [r for r in rows if r["xi"] == "-3.0"]
-    assert [r["action"] for r in last] == ["2", "1"]
+    assert [r["action_value"] for r in last] == ["2", "1"]
 
 
 def test_the_boiler_example_runs_end_to_end_and_its_report_validates(tmp_path: Path) -> None:
