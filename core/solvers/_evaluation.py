@@ -39,6 +39,10 @@ FULL_EVALUATION_MAX_STATES = 8000
 
 _G_BLOCK_BYTES = 128 * 2**20
 
+# Above this share of stored entries in the S×S policy matrix the sparse LU's fill makes its
+# solve for the identity slower than LAPACK's dense inverse (a dense LU is O(S³) regardless).
+_SPARSE_INVERSE_MAX_DENSITY = 0.02
+
 
 @dataclass(frozen=True, eq=False)
 class Values:
@@ -100,8 +104,7 @@ def full_values(
         v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
-    a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
-    w = np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
+    w = _policy_inverse(prep, pi, gamma)
     v = w @ r_pi
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     # The Dirichlet variance c·(Σp d² − (Σp d)²) is ≥ 0 exactly; rounding can make it a
@@ -113,6 +116,31 @@ def full_values(
     var_v = (w**2) @ d
     start_var = 0.0 if start is None else float(d @ (w.T @ start) ** 2)
     return Values(q, np.maximum(var_q, 0.0), v, var_v, start_var, residual)
+
+
+def _policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """``W = (I − γ Π P)⁻¹`` as a dense ``(S, S)`` array.
+
+    Where the policy matrix's sparse part holds at most ``_SPARSE_INVERSE_MAX_DENSITY · S²``
+    entries (state-local data: plant grids, chains), ``W`` is the sparse LU's solution for
+    the identity plus the Sherman–Morrison term of the rank-one prior part, which is exact;
+    otherwise LAPACK's dense inverse. Measured on the 1296-state plant grid (fill of L + U:
+    4·10³ entries): 0.08 s against 0.08–0.48 s for ``scipy.linalg.inv`` on the loaded
+    machine, and the same ``W`` to 4·10⁻¹⁶.
+    """
+    s = prep.n_states
+    sparse, u, c = prep.sparse_policy_matrix(prep.P, pi)
+    if s <= DENSE_SOLVE_MAX_STATES or sparse.nnz > _SPARSE_INVERSE_MAX_DENSITY * s * s:
+        a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
+        return np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
+    lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - gamma * sparse))
+    w = np.asarray(lu.solve(np.eye(s)), dtype=np.float64)
+    if np.any(u):
+        # (A₀ − γ u cᵀ)⁻¹ = W₀ + γ (W₀u)(cᵀW₀) / (1 − γ cᵀW₀u), in place on W₀.
+        w0_u = w @ u
+        c_w0 = c @ w
+        w += np.outer(w0_u, c_w0 * (gamma / (1.0 - gamma * float(c @ w0_u))))
+    return w
 
 
 def _own_g(prep: Prepared, w: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.solvers import _evaluation as evaluation_module
 from core.solvers import evaluate
 from tests.core.solvers import literal_algorithm1 as literal
 from tests.core.solvers._mdps import DenseMDP, dense_evaluation, random_mdp
@@ -116,3 +117,30 @@ def test_row_blocks_of_p_w_give_the_unblocked_sigma(monkeypatch: pytest.MonkeyPa
     np.testing.assert_allclose(blocked.sigma_q, whole.sigma_q, atol=1e-13, rtol=0)
     _, cov_q, _ = dense_evaluation(mdp, pi, 0.9)
     np.testing.assert_allclose(blocked.sigma_q.ravel() ** 2, np.diag(cov_q), atol=TOL, rtol=0)
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_the_sparse_lu_inverse_gives_dense_m_u_mt(
+    seed: int, alpha: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    factorised: list[int] = []
+    splu = evaluation_module.spla.splu
+
+    def counting_splu(matrix, *args, **kwargs):
+        factorised.append(matrix.shape[0])
+        return splu(matrix, *args, **kwargs)
+
+    monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+    monkeypatch.setattr(evaluation_module, "_SPARSE_INVERSE_MAX_DENSITY", 1.0)
+    monkeypatch.setattr(evaluation_module.spla, "splu", counting_splu)
+    mdp = _mdp(seed, alpha, n_states=5, n_actions=2)
+    pi = _policy(seed, 5, 2)
+    q, cov_q, big_pi = dense_evaluation(mdp, pi, 0.9)
+    result = evaluate(mdp.estimate, pi, gamma=0.9)
+    assert factorised == [5]
+    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel() ** 2, np.diag(cov_q), atol=TOL, rtol=0)
+    cov_v = big_pi @ cov_q @ big_pi.T
+    np.testing.assert_allclose(result.sigma_v**2, np.diag(cov_v), atol=TOL, rtol=0)
+    d0 = np.full(5, 0.2)
+    assert result.start_sigma**2 == pytest.approx(d0 @ cov_v @ d0, abs=TOL)
