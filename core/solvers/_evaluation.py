@@ -39,9 +39,10 @@ FULL_EVALUATION_MAX_STATES = 8000
 
 _G_BLOCK_BYTES = 128 * 2**20
 
-# Above this share of stored entries in the S×S policy matrix the sparse LU's fill makes its
-# solve for the identity slower than LAPACK's dense inverse (a dense LU is O(S³) regardless).
-_SPARSE_INVERSE_MAX_DENSITY = 0.02
+# Above this fill of the sparse LU (entries of L + U per S²) its solve for the identity is
+# slower than LAPACK's dense inverse, whose BLAS-3 kernels do ~20× more flops per second
+# than SuperLU's column-by-column triangular solves; measured crossover near 0.05.
+_SPARSE_INVERSE_MAX_FILL = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,19 +122,22 @@ def full_values(
 def _policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
     """``W = (I − γ Π P)⁻¹`` as a dense ``(S, S)`` array.
 
-    Where the policy matrix's sparse part holds at most ``_SPARSE_INVERSE_MAX_DENSITY · S²``
-    entries (state-local data: plant grids, chains), ``W`` is the sparse LU's solution for
-    the identity plus the Sherman–Morrison term of the rank-one prior part, which is exact;
-    otherwise LAPACK's dense inverse. Measured on the 1296-state plant grid (fill of L + U:
-    4·10³ entries): 0.08 s against 0.08–0.48 s for ``scipy.linalg.inv`` on the loaded
-    machine, and the same ``W`` to 4·10⁻¹⁶.
+    Where the sparse LU of the policy matrix's sparse part (SuperLU, COLAMD order) stores at
+    most ``_SPARSE_INVERSE_MAX_FILL · S²`` entries in L + U (state-local data with few
+    successors per pair), ``W`` is that LU's solution for the identity plus the
+    Sherman–Morrison term of the rank-one prior part, which is exact; otherwise LAPACK's
+    dense inverse. Measured on two 1296-state plant grids: with a fill of 4·10³ entries
+    0.08 s against 0.08–0.48 s for ``scipy.linalg.inv`` on the loaded machine (the same
+    ``W`` to 4·10⁻¹⁶); with a fill of 2.2·10⁵ (0.13 S²) 0.29 s against 0.11 s, so that one
+    stays dense, after a 0.014 s factorisation spent to find out.
     """
     s = prep.n_states
+    if s <= DENSE_SOLVE_MAX_STATES:
+        return _dense_inverse(prep, pi, gamma)
     sparse, u, c = prep.sparse_policy_matrix(prep.P, pi)
-    if s <= DENSE_SOLVE_MAX_STATES or sparse.nnz > _SPARSE_INVERSE_MAX_DENSITY * s * s:
-        a_mat = np.eye(s) - gamma * prep.dense_policy_matrix(prep.P, pi)
-        return np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
     lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - gamma * sparse))
+    if lu.L.nnz + lu.U.nnz > _SPARSE_INVERSE_MAX_FILL * s * s:
+        return _dense_inverse(prep, pi, gamma)
     w = np.asarray(lu.solve(np.eye(s)), dtype=np.float64)
     if np.any(u):
         # (A₀ − γ u cᵀ)⁻¹ = W₀ + γ (W₀u)(cᵀW₀) / (1 − γ cᵀW₀u), in place on W₀.
@@ -141,6 +145,12 @@ def _policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> ND
         c_w0 = c @ w
         w += np.outer(w0_u, c_w0 * (gamma / (1.0 - gamma * float(c @ w0_u))))
     return w
+
+
+def _dense_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """``(I − γ Π P)⁻¹`` by LAPACK from the dense policy matrix, ``(S, S)``."""
+    a_mat = np.eye(prep.n_states) - gamma * prep.dense_policy_matrix(prep.P, pi)
+    return np.asarray(scipy.linalg.inv(a_mat, overwrite_a=True, check_finite=False))
 
 
 def _own_g(prep: Prepared, w: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:

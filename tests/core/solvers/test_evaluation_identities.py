@@ -131,7 +131,7 @@ def test_the_sparse_lu_inverse_gives_dense_m_u_mt(
         return splu(matrix, *args, **kwargs)
 
     monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
-    monkeypatch.setattr(evaluation_module, "_SPARSE_INVERSE_MAX_DENSITY", 1.0)
+    monkeypatch.setattr(evaluation_module, "_SPARSE_INVERSE_MAX_FILL", 2.0)
     monkeypatch.setattr(evaluation_module.spla, "splu", counting_splu)
     mdp = _mdp(seed, alpha, n_states=5, n_actions=2)
     pi = _policy(seed, 5, 2)
