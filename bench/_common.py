@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import os
 import platform
+import resource
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
@@ -52,3 +54,15 @@ def mean_se(values: list[float]) -> tuple[float, float]:
     x = np.asarray(values, dtype=np.float64)
     se = float(x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else 0.0
     return float(x.mean()), se
+
+
+def peak_rss_mib() -> float:
+    """High-water RSS of this process image (VmHWM), in MiB.
+
+    Not ``ru_maxrss``: that survives ``exec``, so a child started by ``subprocess`` would
+    report its parent's peak when the parent's was larger.
+    """
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -18,10 +18,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
-from _common import print_environment
 
+from bench._common import print_environment
 from core.counts import TransitionCounts
 from core.estimators import DirichletTransitions, NormalRewards, fit
 from core.posterior import sample_mdps

@@ -3,7 +3,7 @@
     .venv/bin/python bench/ingest.py                 # 10^7-row CSV, 10^6-message MCAPs
     .venv/bin/python bench/ingest.py --scale 0.1     # ten times smaller, for a quick look
 
-Every measurement runs in a fresh subprocess, so peak RSS (``ru_maxrss``) belongs to that one
+Every measurement runs in a fresh subprocess, so peak RSS (VmHWM) belongs to that one
 read. Baselines, measured in the same run on the same files:
 - CSV: pyarrow's streaming CSV reader parsing the same columns as float64 and nothing else
   (the floor for any reader built on it);
@@ -21,7 +21,6 @@ import argparse
 import json
 import operator
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,8 @@ import pyarrow.csv as pacsv
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from bench._common import peak_rss_mib  # noqa: E402  (after the path insert)
 
 STATE = ["drum_pressure", "drum_level", "steam_flow", "feedwater_temp"]
 FIELDS = ["run_id", *STATE, "valve_step", "reward", "terminated"]
@@ -168,7 +169,7 @@ def child(kind: str, path: str) -> dict:
         spec = LogSpec(**(csv_spec() if kind == "csv" else mcap_spec()))
         for chunk in read_log(path, spec):
             count += len(chunk)
-            marks.append(_peak_rss_mib())
+            marks.append(peak_rss_mib())
     elif kind == "csv-baseline":
         options = pacsv.ConvertOptions(
             include_columns=list(columns(1)),
@@ -194,7 +195,7 @@ def child(kind: str, path: str) -> dict:
     elif kind != "noop":
         raise SystemExit(f"unknown child kind {kind!r}")
     seconds = time.perf_counter() - start
-    peak = _peak_rss_mib()
+    peak = peak_rss_mib()
     # CPU time of all threads: on a shared machine it says what the work costs, wall time
     # says what the user waits.
     cpu_seconds = time.process_time() - cpu
@@ -207,17 +208,6 @@ def child(kind: str, path: str) -> dict:
         "peak_rss_mib": peak,
         "peak_by_progress": progress,
     }
-
-
-def _peak_rss_mib() -> float:
-    """High-water RSS of this process image (VmHWM).
-
-    Not ``ru_maxrss``: that survives ``exec`` and would report the parent's peak.
-    """
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) / 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def measure(kind: str, path: Path | str) -> dict:

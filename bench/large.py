@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-import resource
 import sys
 import time
 from multiprocessing.queues import Queue
@@ -45,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from bench._common import print_environment, timed, timed2
+from bench._common import peak_rss_mib, print_environment, timed, timed2
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
 from core import Estimate, TransitionCounts
@@ -218,7 +217,7 @@ def main() -> None:
         "(target <= 1.5; a lower bound when DUIPI was stopped)"
     )
     print(f"max |Q_DUIPI(xi=0) - Q_VI| = {dq:.3g}; states whose greedy action differs: {dpi}")
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = peak_rss_mib()
     print(f"peak RSS of this process: {peak:.0f} MiB")
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import resource
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -31,7 +30,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import print_environment
+from bench._common import peak_rss_mib, print_environment
 from core import TransitionCounts, table
 from core.grid import Grid, fit_grid
 from core.spec import PipelineSpec
@@ -137,7 +136,7 @@ def main() -> None:
         np.testing.assert_array_equal(ours.counts.count, base.count)
         print(f"  distinct (s, a, s') triples: {base.nnz}")
         del chunks
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss = peak_rss_mib()
     print(f"peak RSS of the whole run {rss:.0f} MB (includes the chunks held in memory)")
 
 

@@ -8,7 +8,7 @@ sample-mean rewards. γ = 0.95. Actions: the solvers' default mask (supported pa
 action in a state with none), passed explicitly to the baseline too.
 
 Measurements, each in its own subprocess so that peak memory figures do not mix (peak RSS
-from ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of that child; the "data + fit only" row is
+from the child's VmHWM, ``_common.peak_rss_mib``; the "data + fit only" row is
 the part of every figure that is not the solver's):
 
 * data + fit only (the floor of every other row's memory),
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -41,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from bench._common import print_environment
+from bench._common import peak_rss_mib, print_environment
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
 from core.estimators import DirichletTransitions, MeanRewards, fit
@@ -93,7 +92,7 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
         )
     out["seconds"] = time.perf_counter() - t0
     out["cpu_seconds"] = time.process_time() - c0
-    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    out["peak_rss_mib"] = peak_rss_mib()
     return out
 
 
