@@ -143,11 +143,9 @@ class FittedModel:
         """Everything else, JSON-able."""
         t = self.tally
         return {
-            # Only the keys that were set: LogSpec rejects CSV options on an MCAP log (and the
-            # reverse) when they are present at all, so a dump with defaults does not reload.
-            "log": self.log.model_dump(mode="json", exclude_unset=True),
-            "grid_spec": self.grid_spec.model_dump(mode="json", exclude_unset=True),
-            "estimator": self.estimator.model_dump(mode="json", exclude_unset=True),
+            "log": self.log.model_dump(mode="json"),
+            "grid_spec": self.grid_spec.model_dump(mode="json"),
+            "estimator": self.estimator.model_dump(mode="json"),
             "grid": self.grid.to_metadata(),
             "n_states": self.counts.n_states,
             "n_actions": self.counts.n_actions,

@@ -107,9 +107,8 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
     spec = load_spec(args.spec)
     if args.xi is not None:
-        # Re-validate the whole spec so an override is checked exactly like the file (the keys
-        # that were set only: the log spec rejects the other format's options, even defaults).
-        data = spec.model_dump(mode="json", exclude_unset=True)
+        # Re-validate the whole spec so an override is checked exactly like the file.
+        data = spec.model_dump(mode="json")
         data["solve"]["xi"] = args.xi[0] if len(args.xi) == 1 else list(args.xi)
         spec = parse_spec(data, source=f"{args.spec} with --xi {args.xi!r}")
     progress = _Progress(err, args.quiet)

@@ -70,10 +70,8 @@ async def accept_dataset(
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             spec = _log_spec(upload)
-        # Only the set keys: LogSpec's CSV and MCAP options exclude each other even at their
-        # defaults, so a full dump would not validate again (as core.report does it).
         document = {
-            "spec": spec.model_dump(mode="json", exclude_unset=True),
+            "spec": spec.model_dump(mode="json"),
             "size_bytes": upload.size,
         }
         if upload.size <= settings.inline_bytes:
