@@ -5,17 +5,20 @@ the resource it was made from (``parent_id``: a model's dataset, a policy's mode
 job that produces its artifacts. ``jobs`` holds the job rows that workers update with their
 progress. JSON columns hold the request and the summary as the API shows them.
 
-Every call opens its own short connection, so a :class:`Store` can be shared by threads and
-re-created in worker processes from the database path alone. ``busy_timeout`` lets writers of
-several processes wait for each other instead of failing.
+Reads go through one persistent connection per thread and process (see :meth:`Store._reader`);
+every write opens its own short connection and transaction. A :class:`Store` can therefore be
+shared by threads and re-created in worker processes from the database path alone.
+``busy_timeout`` lets writers of several processes wait for each other instead of failing.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import secrets
 import sqlite3
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -188,25 +191,89 @@ def _job(row: sqlite3.Row) -> JobRow:
     )
 
 
+# Read connections a forked child inherited from its parent. SQLite forbids using a connection
+# across fork(), and closing one counts as using it (the close may try to checkpoint the WAL
+# and releases the process's POSIX locks on the file), so the child keeps them referenced,
+# never touched, for its lifetime: at most one per Store and thread that existed at the fork.
+_INHERITED: list[sqlite3.Connection] = []
+
+
+def _open(path: Path) -> sqlite3.Connection:
+    # isolation_level=None is autocommit: a statement outside BEGIN is its own transaction.
+    conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+    conn.row_factory = sqlite3.Row
+    conn.execute("PRAGMA foreign_keys = ON")
+    conn.execute("PRAGMA busy_timeout = 30000")
+    # Per connection: with synchronous=FULL every commit is on disk before it is
+    # acknowledged, also in WAL mode.
+    conn.execute("PRAGMA synchronous = FULL")
+    return conn
+
+
+def _file_id(path: Path) -> tuple[int, int] | None:
+    """(device, inode) of the database file, None if there is none at ``path``."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino
+
+
 class Store:
     """SQLite metadata store at ``path`` (call :meth:`initialize` once per process start)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self._local = threading.local()
 
     @contextlib.contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
-        conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        conn = _open(self.path)
         try:
-            conn.row_factory = sqlite3.Row
-            conn.execute("PRAGMA foreign_keys = ON")
-            conn.execute("PRAGMA busy_timeout = 30000")
-            # Per connection: with synchronous=FULL every commit is on disk before it is
-            # acknowledged, also in WAL mode.
-            conn.execute("PRAGMA synchronous = FULL")
             yield conn
         finally:
             conn.close()
+
+    def _reader(self) -> sqlite3.Connection:
+        """This thread's read connection, opened on first use with the same PRAGMAs.
+
+        Opening a connection and setting its PRAGMAs costs ~170 µs, a one-row read on an open
+        one ~2 µs, and healthz and act each read a row. Correctness holds because the
+        connection is in autocommit mode and every read runs its statements to completion
+        (:meth:`_read`), so it never holds a transaction between calls: in WAL mode each read
+        is a new read transaction and sees every write committed before it, by any
+        connection or process. ``query_only`` makes a write through it fail instead of
+        leaving a write transaction open.
+
+        The connection is reopened when the process is not the one that opened it (a forked
+        child must not use its parent's connection, see ``_INHERITED``) and when the file
+        at ``path`` is no longer the one it opened (deleted, or replaced by a new database):
+        an open connection would otherwise keep reading the unlinked file.
+        """
+        local = self._local
+        conn: sqlite3.Connection | None = getattr(local, "conn", None)
+        pid = os.getpid()
+        file_id = _file_id(self.path)
+        if conn is not None:
+            if local.pid == pid and local.file_id == file_id and file_id is not None:
+                return conn
+            if local.pid != pid:
+                _INHERITED.append(conn)
+            else:
+                conn.close()
+            local.conn = None
+        conn = _open(self.path)
+        conn.execute("PRAGMA query_only = ON")
+        local.conn, local.pid, local.file_id = conn, pid, _file_id(self.path)
+        return conn
+
+    def _read(self, sql: str, params: tuple[Any, ...] = ()) -> list[sqlite3.Row]:
+        """Every row of one query on this thread's read connection.
+
+        ``fetchall`` steps the statement to its end, which resets it and ends its read
+        transaction: a half-read cursor would keep a WAL snapshot (and block checkpoints).
+        """
+        return self._reader().execute(sql, params).fetchall()
 
     @contextlib.contextmanager
     def _transaction(self) -> Iterator[sqlite3.Connection]:
@@ -245,8 +312,7 @@ class Store:
 
     def schema_version(self) -> int:
         """The schema version recorded in the database."""
-        with self._connect() as conn:
-            return int(conn.execute("SELECT version FROM schema_version").fetchone()["version"])
+        return int(self._read("SELECT version FROM schema_version")[0]["version"])
 
     # --- resources -------------------------------------------------------------------------
 
@@ -277,38 +343,31 @@ class Store:
 
     def get(self, kind: Kind, resource_id: str) -> ResourceRow | None:
         """The resource of this kind and id, or None."""
-        with self._connect() as conn:
-            row = conn.execute(
-                "SELECT * FROM resources WHERE id = ? AND kind = ?", (resource_id, kind)
-            ).fetchone()
-        return None if row is None else _resource(row)
+        rows = self._read("SELECT * FROM resources WHERE id = ? AND kind = ?", (resource_id, kind))
+        return _resource(rows[0]) if rows else None
 
     def list_resources(
         self, kind: Kind, *, offset: int, limit: int
     ) -> tuple[list[ResourceRow], int]:
         """A page of resources of ``kind`` (oldest first) and the total count."""
-        with self._connect() as conn:
-            rows = conn.execute(
-                "SELECT * FROM resources WHERE kind = ? ORDER BY created_at, id LIMIT ? OFFSET ?",
-                (kind, limit, offset),
-            ).fetchall()
-            count = conn.execute(
-                "SELECT COUNT(*) AS n FROM resources WHERE kind = ?", (kind,)
-            ).fetchone()["n"]
+        rows = self._read(
+            "SELECT * FROM resources WHERE kind = ? ORDER BY created_at, id LIMIT ? OFFSET ?",
+            (kind, limit, offset),
+        )
+        count = self._read("SELECT COUNT(*) AS n FROM resources WHERE kind = ?", (kind,))[0]["n"]
         return [_resource(r) for r in rows], int(count)
 
     def dependents(self, resource_id: str) -> list[ResourceRow]:
         """Every resource made from this one, directly or not (children before grandchildren)."""
-        with self._connect() as conn:
-            rows = conn.execute(
-                "WITH RECURSIVE dep(id, depth) AS ("
-                " SELECT id, 1 FROM resources WHERE parent_id = ?"
-                " UNION ALL SELECT r.id, dep.depth + 1 FROM resources r"
-                " JOIN dep ON r.parent_id = dep.id)"
-                " SELECT resources.* FROM resources JOIN dep USING (id)"
-                " ORDER BY dep.depth, resources.created_at, resources.id",
-                (resource_id,),
-            ).fetchall()
+        rows = self._read(
+            "WITH RECURSIVE dep(id, depth) AS ("
+            " SELECT id, 1 FROM resources WHERE parent_id = ?"
+            " UNION ALL SELECT r.id, dep.depth + 1 FROM resources r"
+            " JOIN dep ON r.parent_id = dep.id)"
+            " SELECT resources.* FROM resources JOIN dep USING (id)"
+            " ORDER BY dep.depth, resources.created_at, resources.id",
+            (resource_id,),
+        )
         return [_resource(r) for r in rows]
 
     def delete(self, resource_ids: list[str]) -> None:
@@ -319,32 +378,28 @@ class Store:
 
     def all_ids(self) -> set[str]:
         """The ids of every resource (start-up uses them to find orphaned artifacts)."""
-        with self._connect() as conn:
-            return {r["id"] for r in conn.execute("SELECT id FROM resources").fetchall()}
+        return {r["id"] for r in self._read("SELECT id FROM resources")}
 
     # --- jobs ------------------------------------------------------------------------------
 
     def get_job(self, job_id: str) -> JobRow | None:
         """The job with this id, or None."""
-        with self._connect() as conn:
-            row = conn.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return None if row is None else _job(row)
+        rows = self._read("SELECT * FROM jobs WHERE id = ?", (job_id,))
+        return _job(rows[0]) if rows else None
 
     def list_jobs(self, *, offset: int, limit: int) -> tuple[list[JobRow], int]:
         """A page of jobs (oldest first) and the total count."""
-        with self._connect() as conn:
-            rows = conn.execute(
-                "SELECT * FROM jobs ORDER BY created_at, id LIMIT ? OFFSET ?", (limit, offset)
-            ).fetchall()
-            count = conn.execute("SELECT COUNT(*) AS n FROM jobs").fetchone()["n"]
+        rows = self._read(
+            "SELECT * FROM jobs ORDER BY created_at, id LIMIT ? OFFSET ?", (limit, offset)
+        )
+        count = self._read("SELECT COUNT(*) AS n FROM jobs")[0]["n"]
         return [_job(r) for r in rows], int(count)
 
     def job_counts(self) -> dict[str, int]:
         """Number of jobs per status (every status present, zero if none)."""
         counts = dict.fromkeys(("queued", "running", "succeeded", "failed", "cancelled"), 0)
-        with self._connect() as conn:
-            for row in conn.execute("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status"):
-                counts[row["status"]] = int(row["n"])
+        for row in self._read("SELECT status, COUNT(*) AS n FROM jobs GROUP BY status"):
+            counts[row["status"]] = int(row["n"])
         return counts
 
     def start_job(self, job_id: str) -> bool:
