@@ -46,10 +46,15 @@ class BodyLimitMiddleware:
         if scope["type"] != "http" or upload:
             await self.app(scope, receive, send)
             return
-        headers = dict(scope.get("headers", []))
-        declared = headers.get(b"content-length", b"")
-        if declared.isdigit() and int(declared) > self.limit:
+        declared = _declared_length(scope)
+        if declared is not None and declared > self.limit:
             await self._refuse(scope, send)
+            return
+        if declared is not None:
+            # The HTTP server frames the body by Content-Length (uvicorn's h11 and httptools
+            # parsers deliver exactly that many bytes), so a declared body within the limit
+            # stays within it: no counting wrapper around receive and send.
+            await self.app(scope, receive, send)
             return
         seen = 0
         started = False
@@ -84,6 +89,24 @@ class BodyLimitMiddleware:
         )
         response = JSONResponse(body, status_code=413, media_type=PROBLEM_JSON)
         await response(scope, _no_body, send)
+
+
+def _declared_length(scope: Scope) -> int | None:
+    """The body length the request's headers fix, None when they fix none.
+
+    None without a Content-Length (a chunked body), with one that is not a number, and with
+    a Transfer-Encoding beside it: HTTP/1.1 then frames the body by the encoding, not by
+    the length.
+    """
+    length: int | None = None
+    for key, value in scope.get("headers", ()):
+        if key == b"transfer-encoding":
+            return None
+        if key == b"content-length":
+            if not value.isdigit():
+                return None
+            length = int(value)
+    return length
 
 
 async def _no_body() -> Message:

@@ -60,11 +60,31 @@ class Metrics:
 
 
 class MetricsMiddleware:
-    """ASGI middleware that counts and times every HTTP request by its route template."""
+    """ASGI middleware that counts and times every HTTP request by its route template.
+
+    The labelled children of the two metrics are cached per (method, template, status):
+    ``labels()`` takes the metric's lock and builds its key on every call, a noticeable
+    share of a short request such as ``act``. The cache holds one entry per label set the
+    metrics already hold, so it grows no faster than they do.
+    """
 
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
+        self._children: dict[tuple[str, str, int], tuple[Counter, Histogram]] = {}
+
+    def _record(self, method: str, template: str, status: int, seconds: float) -> None:
+        key = (method, template, status)
+        children = self._children.get(key)
+        if children is None:
+            children = (
+                self.metrics.requests.labels(method, template, str(status)),
+                self.metrics.latency.labels(method, template),
+            )
+            self._children[key] = children
+        count, latency = children
+        count.inc()
+        latency.observe(seconds)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         """Pass the request on and record its status and duration."""
@@ -86,6 +106,4 @@ class MetricsMiddleware:
             route = scope.get("route")
             # The template (/v1/datasets/{dataset_id}), not the path, keeps label sets small.
             template = getattr(route, "path", None) or "unmatched"
-            method = scope["method"]
-            self.metrics.requests.labels(method, template, str(status)).inc()
-            self.metrics.latency.labels(method, template).observe(time.perf_counter() - start)
+            self._record(scope["method"], template, status, time.perf_counter() - start)
