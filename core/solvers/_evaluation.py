@@ -19,6 +19,7 @@ fixed point of the iteration is the solution of ``(I − γ² Π² P2) σV² = �
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,13 @@ from numpy.typing import NDArray
 
 from core.solvers._prepared import DENSE_SOLVE_MAX_STATES, Operator, Prepared
 
-__all__ = ["FULL_EVALUATION_MAX_STATES", "Values", "diagonal_values", "full_values"]
+__all__ = [
+    "FULL_EVALUATION_MAX_STATES",
+    "ITERATIVE_MIN_STATES",
+    "Values",
+    "diagonal_values",
+    "full_values",
+]
 
 # The full-matrix evaluation holds three dense S×S float64 arrays (I − γP_π, its inverse W
 # and W·diag(√D) / W²) plus one 128 MB row block of P·W: at S = 8000 that is
@@ -43,6 +50,13 @@ _G_BLOCK_BYTES = 128 * 2**20
 # slower than LAPACK's dense inverse, whose BLAS-3 kernels do ~20× more flops per second
 # than SuperLU's column-by-column triangular solves; measured crossover near 0.05.
 _SPARSE_INVERSE_MAX_FILL = 0.05
+
+# From this many states on, the diagonal method's policy systems are solved iteratively
+# (:func:`_iterate`) instead of by sparse LU, whose fill grows with the grid's dimension: on
+# a 2-D grid of 1296 cells the LU stores a few 10³ entries, on 10⁵ cells of a 5-D grid
+# SuperLU had not finished one factorisation after 150 s. Below it, the exact LU solve
+# keeps the evaluation exact to rounding (what the tests against dense algebra check).
+ITERATIVE_MIN_STATES = 20_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,18 +105,20 @@ def full_values(
     pi: NDArray[np.float64],
     gamma: float,
     *,
+    tol: float,
     start: NDArray[np.float64] | None = None,
     need_sigma: bool = True,
 ) -> Values:
     """Full-matrix evaluation of the flat policy ``pi`` (shape ``(S*A,)``).
 
-    Cost O(S³ + nnz·S); only for ``S <= FULL_EVALUATION_MAX_STATES`` (the caller checks).
+    Cost O(S³ + nnz·S); only for ``S <= FULL_EVALUATION_MAX_STATES`` (the caller checks), so
+    every solve is direct (``tol``, the accuracy of an iterative solve, does not arise).
     """
     est = prep.estimate
     s = prep.n_states
     r_pi = prep.per_state(pi * est.r_mean)
     if not need_sigma:
-        v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi)
+        v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, name="value", tol=tol)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
     w = _policy_inverse(prep, pi, gamma)
@@ -198,21 +214,43 @@ def _solve_policy_system(
     weight: NDArray[np.float64],
     factor: float,
     rhs: NDArray[np.float64],
+    *,
+    name: str,
+    tol: float,
+    sqrt_accuracy: bool = False,
 ) -> NDArray[np.float64]:
     """Solve ``(I − factor · Σ_a weight·op) x = rhs`` over the S non-terminal states.
 
-    Small problems: dense LAPACK. Large ones: the matrix is ``A₀ − factor·u cᵀ`` with
+    Small problems: dense LAPACK. Medium ones: the matrix is ``A₀ − factor·u cᵀ`` with
     ``A₀ = I − factor·sparse`` an M-matrix; a sparse LU of ``A₀`` (SuperLU, COLAMD order)
     and Sherman–Morrison for the rank-one part of a Dirichlet prior give the exact solution.
-    Measured on 10⁵ states with 7·10⁵ stored entries: LU 0.12 s, against 4.4 s for value
-    iteration (536 sweeps to 1e-12) and 6–37 s for BiCGSTAB / GMRES / LGMRES, whose
-    convergence suffers from the slow mixing of plant-like chains.
+    Measured on 10⁵ states of a 1-D chain with 7·10⁵ stored entries: LU 0.12 s, against 4.4 s
+    for value iteration and 6–37 s for BiCGSTAB / GMRES / LGMRES. Beyond
+    ``ITERATIVE_MIN_STATES`` states: fixed-point iteration (see :func:`_iterate`), because
+    the LU's fill grows with the dimension of the grid: on 10⁵ cells of a 5-D grid SuperLU
+    had not finished one factorisation after 150 s.
+
+    Args:
+        prep: The prepared estimate (its ``warm`` cache holds the iteration's start).
+        op: The operator to weight.
+        weight: Shape ``(n,)``; per-row weights (π, or π² for the variance system).
+        factor: γ or γ², below 1.
+        rhs: Shape ``(S,)``.
+        name: Key of this system in ``prep.warm``.
+        tol: Accuracy of an iterative solve (absolute; see :func:`_iterate`).
+        sqrt_accuracy: ``tol`` bounds the error of ``√x`` instead of ``x`` (variances,
+            whose square roots are what the solvers use).
     """
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
         return np.asarray(np.linalg.solve(a_mat, rhs))
     sparse, u, c = prep.sparse_policy_matrix(op, weight)
+    if s >= ITERATIVE_MIN_STATES:
+        x0 = prep.warm.get(name, np.zeros(s))
+        x = _iterate(sparse, u, c, factor, rhs, x0, tol=tol, sqrt_accuracy=sqrt_accuracy)
+        prep.warm[name] = x
+        return x
     lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
     x = np.asarray(lu.solve(rhs), dtype=np.float64)
     if np.any(u):
@@ -221,22 +259,86 @@ def _solve_policy_system(
     return x
 
 
+def _iterate(
+    sparse: sp.csr_array,
+    u: NDArray[np.float64],
+    c: NDArray[np.float64],
+    factor: float,
+    rhs: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    *,
+    tol: float,
+    sqrt_accuracy: bool,
+) -> NDArray[np.float64]:
+    """Iterate ``x ← rhs + factor (sparse x + u cᵀx)`` from ``x0`` to accuracy ``tol``.
+
+    The policy matrix is substochastic (its rows sum to at most 1), so the map contracts by
+    ``factor`` in the ∞-norm and converges from any start; started from the solution of the
+    previous policy (the warm start), a policy-iteration step costs a few dozen sweeps
+    instead of hundreds. Each sweep is one product with the ``(S, S)`` policy matrix, which
+    stores about ``1/A`` of the model's entries.
+
+    Stopping rule: for values, the sweep's change, which is the residual
+    ``‖x − (rhs + factor·M x)‖∞`` of the iterate (the caller reports the residual of its
+    backup, so the inexactness is never hidden); for variances (``sqrt_accuracy``), the
+    change of ``√x`` times ``factor / (1 − factor)``, the geometric bound on the distance
+    to the limit, so that σ is accurate to ``tol`` even though the caller cannot see it.
+    The number of sweeps is bounded by the contraction (a NaN ends the loop at once).
+    """
+    x = np.asarray(x0, dtype=np.float64)
+    has_low_rank = bool(np.any(u))
+    # In exact arithmetic the change of x falls by ``factor`` per sweep, so it is below
+    # ``needed`` after ``1 + log(needed / first) / log(factor)`` sweeps (for √x it suffices
+    # that the change of x is below tol², as |√a − √b| ≤ √|a − b|); rounding can keep the
+    # change above a tol below the noise floor, so that bound also ends the loop.
+    target = tol * (1.0 - factor) / factor if sqrt_accuracy else tol
+    needed = target**2 if sqrt_accuracy else target
+    limit = None
+    sweeps = 0
+    diff = np.empty_like(x)
+    while True:
+        # In place where possible: at 10⁵ states the vector passes cost as much as the
+        # product with the policy matrix.
+        new = sparse @ x
+        if has_low_rank:
+            new += u * float(c @ x)
+        new *= factor
+        new += rhs
+        if sqrt_accuracy:
+            np.subtract(np.sqrt(np.maximum(new, 0.0)), np.sqrt(np.maximum(x, 0.0)), out=diff)
+            measured = max(float(diff.max(initial=0.0)), -float(diff.min(initial=0.0)))
+        np.subtract(new, x, out=diff)
+        change = max(float(diff.max(initial=0.0)), -float(diff.min(initial=0.0)))
+        if not sqrt_accuracy:
+            measured = change
+        x = new
+        sweeps += 1
+        if not measured > target:  # converged, or NaN
+            return x
+        if limit is None:
+            limit = 1 + math.log(needed / change) / math.log(factor) if change > needed else 1
+        if sweeps > limit + 1:
+            return x
+
+
 def diagonal_values(
     prep: Prepared,
     pi: NDArray[np.float64],
     gamma: float,
     *,
+    tol: float,
     start: NDArray[np.float64] | None = None,
     need_sigma: bool = True,
 ) -> Values:
     """DUIPI evaluation of the flat policy ``pi``: the fixed point of eqs. 26–30.
 
     Cost: two linear solves with ``S×S`` sparse-plus-rank-one matrices (dense LAPACK up to
-    ``DENSE_SOLVE_MAX_STATES`` states, sparse LU beyond) and O(nnz + S·A) products.
+    ``DENSE_SOLVE_MAX_STATES`` states, sparse LU beyond, warm-started iteration to ``tol``
+    from ``ITERATIVE_MIN_STATES`` on) and O(nnz + S·A) products.
     """
     est = prep.estimate
     r_pi = prep.per_state(pi * est.r_mean)
-    v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi)
+    v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, name="value", tol=tol)
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     if not need_sigma:
         return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
@@ -244,7 +346,16 @@ def diagonal_values(
     # Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0; clip the rounding as in the full evaluation.
     u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2), 0.0)
     u = u + est.p2_var_r
-    var_v = _solve_policy_system(prep, prep.P2, pi**2, gamma**2, prep.per_state(pi**2 * u))
+    var_v = _solve_policy_system(
+        prep,
+        prep.P2,
+        pi**2,
+        gamma**2,
+        prep.per_state(pi**2 * u),
+        name="variance",
+        tol=tol,
+        sqrt_accuracy=True,
+    )
     var_v = np.maximum(var_v, 0.0)
     var_q = u + gamma**2 * prep.P2.matvec(prep.extend(var_v))
     start_var = 0.0 if start is None else float(start**2 @ var_v)

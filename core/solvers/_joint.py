@@ -60,6 +60,13 @@ __all__ = ["TIE_RTOL", "JointOutcome", "greedy", "run_joint"]
 # that are equal in exact arithmetic (ξ = 0 with duplicated actions, symmetric MDPs).
 TIE_RTOL = 1e-11
 
+# Policy iteration that has not improved its best start value d0ᵀ Σ_a π Q_u for this many
+# evaluations, without returning to an earlier policy, is oscillating (see _policy_iteration).
+# At ξ = 0 policy iteration improves it at every step; the converging runs measured need
+# far fewer evaluations than that in all: at most 2 per start on Table 1 (ξ = −5 … 5, both
+# methods), 7 on the 10⁵-cell grid of bench/large.py at ξ = 0.
+_STALL_POLICIES = 10
+
 # Harmonic steps between two root-finding attempts of the fast schedule.
 _HARMONIC_BLOCK = 40
 # Support corrections tried per root-finding attempt before harmonic steps take over.
@@ -251,8 +258,10 @@ def run_joint(
         runs.append(_policy_iteration(driver, tol, greedy(np.zeros(allowed.shape), allowed)))
         myopic = greedy(first_qu, allowed)
         # Policy iteration is deterministic: from a policy the first run visited it would
-        # only retrace that run.
-        if not any(np.array_equal(myopic, idx) for idx in runs[0].visited):
+        # only retrace that run. At ξ = 0 its fixed point is the optimal policy of the mean
+        # model, unique under the tie rule, so a second start could only find it again.
+        retrace = any(np.array_equal(myopic, idx) for idx in runs[0].visited)
+        if xi != 0.0 and not retrace:
             runs.append(_policy_iteration(driver, tol, myopic))
     except _BudgetExhausted:
         return driver.best_outcome(Status.MAX_ITERATIONS)
@@ -287,21 +296,34 @@ def _policy_iteration(driver: _Driver, tol: float, idx: NDArray[np.int64]) -> _R
 
     Stops when the evaluated policy is its own greedy policy (ties to the lowest index) and
     the residual is within ``tol``; a greedy policy seen before is an oscillation, and the
-    policies from its first visit on form the cycle.
+    policies from its first visit on form the cycle; so is a run whose best start value has
+    not improved for ``_STALL_POLICIES`` evaluations.
     """
     n_actions = driver.shape[1]
     seen: list[NDArray[np.int64]] = []
+    best = -np.inf
+    since_best = 0
     while True:
         pi = _one_hot(idx, n_actions)
         values, qu, residual = driver.evaluate(pi)
         seen.append(idx)
         new = greedy(qu, driver.allowed)
+        performance = driver.performance(pi, qu)
         if residual <= tol and np.array_equal(new, idx):
-            performance = driver.performance(pi, qu)
             return _Run(pi, values, Status.CONVERGED, performance, [], seen)
         for k, old in enumerate(seen):
             if np.array_equal(old, new):
                 return _Run(pi, values, Status.OSCILLATING, -np.inf, seen[k:], seen)
+        if not seen[:-1] or performance > best + TIE_RTOL * max(1.0, abs(best)):
+            best, since_best = performance, 0
+        else:
+            since_best += 1
+        if since_best >= _STALL_POLICIES:
+            # No exact cycle, but no progress either: on large grids the flips of many states
+            # drift in and out of phase, so the same policy never recurs (seen on 10⁵ cells
+            # at ξ = 1: 600 distinct policies, the residual alternating 0.12 / 0.15). The
+            # policies since the best one play the part of the cycle.
+            return _Run(pi, values, Status.OSCILLATING, -np.inf, seen[-since_best:], seen)
         idx = new
 
 

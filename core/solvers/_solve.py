@@ -49,6 +49,12 @@ _DEFAULT_MAX_EVALUATIONS = 1000
 _DEFAULT_MAX_HARMONIC = 100_000
 _DEFAULT_MAX_SWEEPS = 100_000
 
+# Iterative policy solves (large diagonal problems) are taken to this fraction of the
+# solve's tol: the evaluation's inexactness then takes at most a tenth of the budget that
+# the outer stopping rule compares with tol.
+_INNER_TOL_FRACTION = 0.1
+_EVALUATION_RTOL = 1e-12
+
 
 def _phi(x: float) -> float:
     """Standard normal distribution function Φ(x)."""
@@ -61,11 +67,22 @@ def _values(
     gamma: float,
     method: str,
     start: NDArray[np.float64],
+    tol: float,
     need_sigma: bool = True,
 ) -> Values:
     if method == "full":
-        return full_values(prep, pi, gamma, start=start, need_sigma=need_sigma)
-    return diagonal_values(prep, pi, gamma, start=start, need_sigma=need_sigma)
+        return full_values(prep, pi, gamma, tol=tol, start=start, need_sigma=need_sigma)
+    return diagonal_values(prep, pi, gamma, tol=tol, start=start, need_sigma=need_sigma)
+
+
+def _evaluation_tol(estimate: Estimate, gamma: float) -> float:
+    """Accuracy of an iterative policy solve in :func:`evaluate` (absolute, reward units).
+
+    ``_EVALUATION_RTOL`` of the value scale ``max |r̄| / (1 − γ)``: as exact as the direct
+    solves of smaller problems, up to the rounding of sums over the horizon.
+    """
+    scale = float(np.max(np.abs(estimate.r_mean), initial=0.0)) / (1.0 - gamma)
+    return _EVALUATION_RTOL * max(scale, 1.0)
 
 
 def _evaluation(
@@ -118,7 +135,7 @@ def evaluate(
     if method == "full":
         check_full_size(estimate, "a full-matrix evaluation")
     prep = prepare(estimate)
-    values = _values(prep, pi.ravel(), gamma, method, d0)
+    values = _values(prep, pi.ravel(), gamma, method, d0, _evaluation_tol(estimate, gamma))
     return _evaluation(prep, values, method, d0)
 
 
@@ -219,9 +236,10 @@ def solve(
         max_iter, _DEFAULT_MAX_HARMONIC if kind == "harmonic" else _DEFAULT_MAX_EVALUATIONS
     )
     inner: Literal["full", "diagonal"] = "full" if method == "full" else "diagonal"
+    inner_tol = _INNER_TOL_FRACTION * tol
 
     def evaluator(pi: NDArray[np.float64], need_sigma: bool) -> Values:
-        return _values(prep, pi, gamma, inner, d0, need_sigma)
+        return _values(prep, pi, gamma, inner, d0, inner_tol, need_sigma)
 
     outcome = run_joint(
         evaluator,
@@ -234,13 +252,11 @@ def solve(
         first_qu=_first_qu(prep, xi, gamma, inner),
         callback=callback,
     )
-    values = outcome.values
-    own = _evaluation(prep, values, inner, d0)
+    own = _evaluation(prep, outcome.values, inner, d0)
     guarantee = own
     if report != inner:
-        guarantee = _evaluation(
-            prep, _values(prep, outcome.pi.ravel(), gamma, report, d0), report, d0
-        )
+        reported = _values(prep, outcome.pi.ravel(), gamma, report, d0, inner_tol)
+        guarantee = _evaluation(prep, reported, report, d0)
     return _result(
         prep,
         own.q,
@@ -307,7 +323,8 @@ def _solve_qm(
     sigma_q = np.sqrt(outcome.var_q).reshape(shape)
     rows = np.arange(shape[0])
     v = (q - xi * sigma_q)[rows, outcome.action]
-    guarantee = _evaluation(prep, _values(prep, pi.ravel(), gamma, report, d0), report, d0)
+    values = _values(prep, pi.ravel(), gamma, report, d0, _INNER_TOL_FRACTION * tol)
+    guarantee = _evaluation(prep, values, report, d0)
     return _result(
         prep,
         q,

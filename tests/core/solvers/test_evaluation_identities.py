@@ -144,3 +144,20 @@ def test_the_sparse_lu_inverse_gives_dense_m_u_mt(
     np.testing.assert_allclose(result.sigma_v**2, np.diag(cov_v), atol=TOL, rtol=0)
     d0 = np.full(5, 0.2)
     assert result.start_sigma**2 == pytest.approx(d0 @ cov_v @ d0, abs=TOL)
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_the_iterated_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
+    seed: int, alpha: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+    monkeypatch.setattr(evaluation_module, "ITERATIVE_MIN_STATES", 0)
+    mdp = _mdp(seed, alpha, n_states=4, n_actions=3)
+    pi = _policy(seed, 4, 3)
+    q, var_q, v, var_v = _dense_duipi(mdp, pi, 0.85, sweeps=400)
+    result = evaluate(mdp.estimate, pi, gamma=0.85, method="diagonal")
+    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_q.ravel() ** 2, var_q, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.v, v, atol=TOL, rtol=0)
+    np.testing.assert_allclose(result.sigma_v**2, var_v, atol=TOL, rtol=0)
+    assert result.residual <= 1e-10

@@ -115,3 +115,43 @@ def test_the_sparse_lu_path_gives_the_dense_answer(
     np.testing.assert_array_equal(sparse.policy, dense.policy)
     np.testing.assert_allclose(sparse.q, dense.q, atol=1e-9, rtol=0)
     np.testing.assert_allclose(sparse.sigma_q, dense.sigma_q, atol=1e-9, rtol=0)
+
+
+def _iterative(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Send every policy system of the diagonal method through the warm-started iteration."""
+    monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+    monkeypatch.setattr(evaluation_module, "ITERATIVE_MIN_STATES", 0)
+
+
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_xi_zero_on_the_iterative_path_gives_the_value_iteration_policy_and_q(
+    seed: int, alpha: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    est = _random_estimate(seed, alpha, n_states=30)
+    q_vi, greedy = _value_iteration(est, 0.9)
+    _iterative(monkeypatch)
+    result = solve(est, xi=0.0, gamma=0.9, method="diagonal", policy="deterministic", tol=1e-9)
+    assert result.converged
+    np.testing.assert_array_equal(result.policy.argmax(axis=1), greedy)
+    # V is iterated to a residual of tol / 10, so Q is within 1 / (1 − γ) of that.
+    np.testing.assert_allclose(result.q, q_vi, atol=1e-10 / (1 - 0.9), rtol=0)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5])
+@pytest.mark.parametrize("xi", [1.0, -1.0])
+def test_the_iterative_path_gives_the_direct_answer(
+    alpha: float, xi: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Every evaluation after the first starts from the previous policy's solution: the
+    # answer must not depend on that start beyond the tolerance.
+    est = _random_estimate(9, alpha, n_states=40)
+    direct = solve(est, xi=xi, gamma=0.95, method="diagonal", policy="deterministic", tol=1e-9)
+    _iterative(monkeypatch)
+    iterated = solve(est, xi=xi, gamma=0.95, method="diagonal", policy="deterministic", tol=1e-9)
+    assert iterated.nit > 1
+    assert iterated.status == direct.status
+    np.testing.assert_array_equal(iterated.policy, direct.policy)
+    # V is iterated to a residual of tol / 10, so Q is within 1 / (1 − γ) of that; σ until
+    # its own error bound is below tol / 10.
+    np.testing.assert_allclose(iterated.q, direct.q, atol=1e-10 / (1 - 0.95), rtol=0)
+    np.testing.assert_allclose(iterated.sigma_q, direct.sigma_q, atol=1e-10 / (1 - 0.95), rtol=0)

@@ -107,3 +107,40 @@ def test_deterministic_policy_iteration_detects_oscillation_and_returns_the_best
     mixed = solve(mdp.estimate, xi=2.0, gamma=0.8)
     assert mixed.converged
     assert np.any((mixed.policy > 0) & (mixed.policy < 1))
+
+
+def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() -> None:
+    # A made-up evaluator whose greedy policy counts up in binary (never the same policy
+    # twice in 2¹² steps) while every start value is lower than the one before.
+    from core.solvers._evaluation import Values
+    from core.solvers._joint import _STALL_POLICIES, run_joint
+
+    n_states = 12
+    weights = 2 ** np.arange(n_states)
+    calls: list[int] = []
+
+    def evaluator(pi_flat: np.ndarray, need_sigma: bool) -> Values:
+        idx = pi_flat.reshape(n_states, 2).argmax(axis=1)
+        following = (int(idx @ weights) + 1) // weights % 2
+        q = np.zeros((n_states, 2))
+        q[np.arange(n_states), following] = 1.0
+        q -= 10.0 * len(calls)
+        calls.append(len(calls))
+        flat = q.ravel()
+        return Values(flat, np.zeros_like(flat), q.max(axis=1), np.zeros(n_states), 0.0, 0.0)
+
+    outcome = run_joint(
+        evaluator,
+        np.ones((n_states, 2), dtype=bool),
+        xi=1.0,
+        schedule="deterministic",
+        tol=1e-9,
+        max_iter=1000,
+        start=np.full(n_states, 1.0 / n_states),
+        first_qu=np.zeros((n_states, 2)),
+        callback=None,
+    )
+    assert outcome.status == Status.OSCILLATING
+    # The first evaluation is the best; the run ends after _STALL_POLICIES without progress.
+    assert len(outcome.residuals) == 1 + _STALL_POLICIES
+    np.testing.assert_array_equal(outcome.pi[:, 0], np.ones(n_states))
