@@ -15,7 +15,7 @@ from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBea
 from service.errors import Unauthorized
 from service.settings import Settings
 
-__all__ = ["require_api_key"]
+__all__ = ["authenticate", "require_api_key"]
 
 # auto_error=False: a missing key is reported by require_api_key as problem+json, and only
 # when keys are configured; the schemes are declared so that OpenAPI documents both headers.
@@ -49,3 +49,15 @@ async def require_api_key(
                 return
     msg = "the API key is not valid; check SIGMAQ_API_KEYS on the server"
     raise Unauthorized(msg, headers={"WWW-Authenticate": "Bearer"})
+
+
+async def authenticate(request: Request) -> None:
+    """The check of :func:`require_api_key` for a caller outside dependency injection.
+
+    The same two schemes read the headers and the same function decides, so a request
+    passes here exactly when it passes as a route dependency.
+
+    Raises:
+        Unauthorized: Keys are configured and none of the given ones matches.
+    """
+    await require_api_key(request, await _bearer(request), await _header(request))

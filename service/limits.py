@@ -13,7 +13,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.errors import PROBLEM_JSON, problem
 
-__all__ = ["JSON_BODY_LIMIT", "BodyLimitMiddleware"]
+__all__ = ["JSON_BODY_LIMIT", "BodyLimitMiddleware", "declared_length"]
 
 JSON_BODY_LIMIT = 16 * 1024 * 1024
 """Largest non-upload request body, in bytes (a request for 10⁵ states in ``act`` is ~4 MB)."""
@@ -46,7 +46,7 @@ class BodyLimitMiddleware:
         if scope["type"] != "http" or upload:
             await self.app(scope, receive, send)
             return
-        declared = _declared_length(scope)
+        declared = declared_length(scope)
         if declared is not None and declared > self.limit:
             await self._refuse(scope, send)
             return
@@ -91,7 +91,7 @@ class BodyLimitMiddleware:
         await response(scope, _no_body, send)
 
 
-def _declared_length(scope: Scope) -> int | None:
+def declared_length(scope: Scope) -> int | None:
     """The body length the request's headers fix, None when they fix none.
 
     None without a Content-Length (a chunked body), with one that is not a number, and with

@@ -93,6 +93,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.metrics = Metrics(store)
     app.state.context = context
     install_handlers(app)
+    # Added first, so innermost: metrics and the body cap see its requests too.
+    app.add_middleware(policies.ActFastPath, store=store, settings=settings)
     app.add_middleware(BodyLimitMiddleware)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
     app.include_router(health.router)
