@@ -7,8 +7,10 @@ from both, and the fast path must have answered exactly the ones marked as succe
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,11 +35,11 @@ AUTH = {"Authorization": f"Bearer {KEY}"}
 
 @dataclass
 class Policies:
+    model: str
     ready: str
     sweep: str
     processing: str
     failed: str
-    served: list[bool] = field(default_factory=list)
 
 
 @dataclass
@@ -45,6 +47,7 @@ class Apps:
     fast: TestClient
     plain: TestClient
     policies: Policies
+    db_path: Path
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +80,8 @@ def apps(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Apps]:
         store.insert(
             ResourceRow(failed, "policy", utc_now(), "failed", model, None, request, error=error)
         )
-        yield Apps(fast, plain, Policies(solved[0], solved[1], processing, failed))
+        policies = Policies(model, solved[0], solved[1], processing, failed)
+        yield Apps(fast, plain, policies, settings.db_path)
 
 
 @pytest.fixture
@@ -232,3 +236,18 @@ def test_the_metrics_label_fast_answers_by_the_act_template(apps: Apps) -> None:
     for _ in range(3):
         apps.fast.post(f"/v1/policies/{apps.policies.ready}/act", json={"state": [1.0]})
     assert count() == before + 3
+
+
+def test_a_policy_deleted_by_another_process_is_404_at_the_next_act(apps: Apps) -> None:
+    accepted = apps.fast.post(
+        "/v1/policies", json={"model_id": apps.policies.model, "gamma": 0.9, "xi": 0.0}
+    ).json()
+    assert wait_job(apps.fast, accepted["job_id"])["status"] == "succeeded"
+    path = f"/v1/policies/{accepted['id']}/act"
+    assert apps.fast.post(path, json={"state": [1.0]}).status_code == 200
+    # The row goes the way another process's DELETE would: through its own connection.
+    with sqlite3.connect(apps.db_path) as conn:
+        conn.execute("DELETE FROM resources WHERE id = ?", (accepted["id"],))
+    response = apps.fast.post(path, json={"state": [1.0]})
+    assert response.status_code == 404
+    assert response.json()["detail"].startswith(f"no policy with id {accepted['id']!r}")
