@@ -71,11 +71,24 @@ _STALL_POLICIES = 10
 _HARMONIC_BLOCK = 40
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
-# The indifference equations are solved by the derivative-free spectral residual method
-# (scipy's df-sane), which needs the fewest policy evaluations of the root finders tried: on
-# 4-D grid MDPs with 131 and 320 mixed states 55 and 42, against 144 and 173 for
-# Newton–Krylov, 240 for Broyden's method (Anderson mixing did not converge); on Table 1
-# 12–19 per ξ against 16–44 for MINPACK's hybrid method with a finite-difference Jacobian.
+# _ROOT_FINDING: the indifference equations are solved by the derivative-free spectral
+# residual method (scipy's df-sane) where it works, as it needs the fewest policy evaluations
+# of the root finders tried: on 4-D grid MDPs with 131 and 320 mixed states 55 and 42,
+# against 144 and 173 for Newton–Krylov, 240 for Broyden's method (Anderson mixing did not
+# converge); on Table 1 12–19 per ξ against 16–44 for MINPACK's hybrid method with a
+# finite-difference Jacobian. But df-sane assumes a Jacobian not far from a positive
+# multiple of I, and on the 1296-cell plant grid of bench/plant_grid.py (DUIPI, ξ = 1) it is
+# not: a finite-difference Jacobian on the 101 free probabilities near the fixed point has
+# condition number 83 and 8 negative diagonal entries, Newton's method with it solves the
+# equations to 1e-15 in 3 steps, and df-sane does not get below 1e-2 in 400 evaluations
+# (also when preconditioned by the signed diagonal). So df-sane gets the cost of one
+# finite-difference Jacobian (free unknowns + 1 evaluations, at least
+# _DFSANE_MIN_EVALUATIONS), and then MINPACK's hybrid
+# method (finite-difference Jacobian, Broyden updates, trust region) takes over, which
+# converged there: 429 evaluations in all, against no convergence in 1000 before.
+
+# df-sane's budget when that Jacobian is cheaper: on Table 1 it needs 12–19 evaluations.
+_DFSANE_MIN_EVALUATIONS = 20
 
 # A df-sane run ends early when its last ``_STALL_EVALUATIONS`` fixed-point residuals agree to
 # ``_STALL_RTOL`` (relative) and its supported equations are below ``_STALL_SOLVED`` times the
@@ -294,8 +307,9 @@ class _Run:
 def _policy_iteration(driver: _Driver, tol: float, idx: NDArray[np.int64]) -> _Run:
     """Eq. 16 from the deterministic policy ``idx``, every policy evaluated exactly.
 
-    Stops when the evaluated policy is its own greedy policy (ties to the lowest index) and
-    the residual is within ``tol``; a greedy policy seen before is an oscillation, and the
+    Stops when the residual of the evaluated policy is within ``tol`` (the greedy policy,
+    ties to the lowest index, is then π itself up to actions within tol of π's); a greedy
+    policy seen before is an oscillation, and the
     policies from its first visit on form the cycle; so is a run whose best start value has
     not improved for ``_STALL_POLICIES`` evaluations.
     """
@@ -309,7 +323,10 @@ def _policy_iteration(driver: _Driver, tol: float, idx: NDArray[np.int64]) -> _R
         seen.append(idx)
         new = greedy(qu, driver.allowed)
         performance = driver.performance(pi, qu)
-        if residual <= tol and np.array_equal(new, idx):
+        # The stopping rule of every schedule: a residual within tol is a fixed point within
+        # tol, even where another action beats π's by less than tol; stepping on to that
+        # action could only leave a point that already meets the rule.
+        if residual <= tol:
             return _Run(pi, values, Status.CONVERGED, performance, [], seen)
         for k, old in enumerate(seen):
             if np.array_equal(old, new):
@@ -488,14 +505,20 @@ def _solve_indifference(
             raise _Stop(pi, values, qu)
         return f
 
+    x = x0
     if x0.size:
         try:
-            sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12})
+            # df-sane first, for at most the cost of one finite-difference Jacobian; then
+            # MINPACK's hybrid method from the same start (see _ROOT_FINDING; started from
+            # df-sane's best iterate instead it did not converge on the plant grid).
+            budget = max(x0.size + 1, _DFSANE_MIN_EVALUATIONS)
+            sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12, "maxfev": budget})
+            x = np.asarray(sol.x, dtype=np.float64)
+            if not sol.success:
+                sol = so.root(fun, x0, method="hybr")
+                x = np.asarray(sol.x, dtype=np.float64)
         except _Stop as found:
             return found.pi, found.values, found.qu
-        x = np.asarray(sol.x, dtype=np.float64)
-    else:
-        x = x0
     pi = build(x)
     values, qu, _ = driver.evaluate(pi)
     return pi, values, qu

@@ -144,3 +144,66 @@ def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() 
     # The first evaluation is the best; the run ends after _STALL_POLICIES without progress.
     assert len(outcome.residuals) == 1 + _STALL_POLICIES
     np.testing.assert_array_equal(outcome.pi[:, 0], np.ones(n_states))
+
+
+def _grid_estimate(side: int, n: int, seed: int):
+    """Scattered transitions on a side×side grid; action 2k / 2k+1 pushes axis k up / down."""
+    from core.counts import TransitionCounts
+    from core.estimators import DirichletTransitions, MeanRewards, fit
+
+    rng = np.random.default_rng(seed)
+    xy = rng.integers(0, side, size=(n, 2))
+    action = rng.integers(0, 4, size=n)
+    axis, sign = action // 2, np.where(action % 2 == 0, 1, -1)
+    u = rng.random(n)
+    push = np.where(u < 0.1, -1, np.where(u < 0.3, 0, 1)) * sign
+    drift = np.where(rng.random(n) < 0.1, rng.choice([-1, 1], n), 0)
+    step = np.zeros((n, 2), dtype=np.int64)
+    step[np.arange(n), axis] = push
+    step[np.arange(n), 1 - axis] = drift
+    nxt = np.clip(xy + step, 0, side - 1)
+    centre = (side - 1) // 2
+    reward = -np.abs(xy - centre).sum(axis=1) / (2 * (side - 1)) + rng.normal(0, 0.1, n)
+    counts = TransitionCounts.from_transitions(
+        xy[:, 0] * side + xy[:, 1],
+        action,
+        nxt[:, 0] * side + nxt[:, 1],
+        reward,
+        np.zeros(n, dtype=bool),
+        n_states=side * side,
+        n_actions=4,
+    )
+    return fit(counts, DirichletTransitions(1.0 / side**2), MeanRewards())
+
+
+# Sparse grid data on which df-sane alone did not reach the fixed point in 600 evaluations.
+@pytest.mark.parametrize(("seed", "method"), [(3, "diagonal"), (9, "full")])
+def test_stochastic_fixed_points_on_sparse_grid_data_are_reached_and_verified(
+    seed: int, method: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import core.solvers._joint as joint_module
+
+    methods: list[str] = []
+    root = joint_module.so.root
+
+    def recording_root(fun, x0, method, **kwargs):
+        methods.append(method)
+        return root(fun, x0, method=method, **kwargs)
+
+    monkeypatch.setattr(joint_module.so, "root", recording_root)
+    est = _grid_estimate(5, 100, seed)
+    tol, xi = 1e-6, 1.0
+    result = solve(est, xi=xi, gamma=0.95, method=method, tol=tol, max_iter=600)
+    assert result.converged
+    assert "hybr" in methods  # the fallback after df-sane's budget did the work
+    pi = result.policy
+    assert np.all(pi >= 0.0)
+    np.testing.assert_allclose(pi.sum(axis=1), 1.0, atol=1e-12)
+    assert np.sum(pi.max(axis=1) < 1.0 - 1e-9) > 0  # a stochastic policy indeed
+    # The fixed point of eqs. 17–18, checked on an independent evaluation of the returned π:
+    # every action with π > 0 has maximal Q_u among the allowed ones, to within tol.
+    check = evaluate(est, pi, gamma=0.95, method=method)
+    qu = check.q - xi * check.sigma_q
+    best = np.where(result.allowed, qu, -np.inf).max(axis=1)
+    worst_used = np.where(pi > 0.0, qu, np.inf).min(axis=1)
+    assert np.max(best - worst_used) <= tol
