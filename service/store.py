@@ -191,10 +191,12 @@ def _job(row: sqlite3.Row) -> JobRow:
     )
 
 
-# Read connections a forked child inherited from its parent. SQLite forbids using a connection
-# across fork(), and closing one counts as using it (the close may try to checkpoint the WAL
-# and releases the process's POSIX locks on the file), so the child keeps them referenced,
-# never touched, for its lifetime: at most one per Store and thread that existed at the fork.
+# Read connections a forked child inherited from its parent. SQLite says never to carry a
+# connection across fork(); the child never uses one, and keeps the forking thread's one
+# referenced instead of closing it, since a close is also a use (it may checkpoint the WAL).
+# CPython itself drops the parent's other threads' thread-locals in the child; closing those
+# cannot delete the WAL while the parent keeps its own connection open (tried: the child
+# does not get the exclusive lock that a last connection's cleanup needs).
 _INHERITED: list[sqlite3.Connection] = []
 
 
