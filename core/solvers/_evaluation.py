@@ -34,6 +34,7 @@ __all__ = [
     "FULL_EVALUATION_MAX_STATES",
     "ITERATIVE_MIN_STATES",
     "Values",
+    "diagonal_sensitivity",
     "diagonal_values",
     "full_values",
 ]
@@ -242,20 +243,38 @@ def _solve_policy_system(
             whose square roots are what the solvers use).
     """
     s = prep.n_states
+    if s < ITERATIVE_MIN_STATES:
+        return _solve_direct(prep, op, weight, factor, rhs)
+    sparse, u, c = prep.sparse_policy_matrix(op, weight)
+    x0 = prep.warm.get(name, np.zeros(s))
+    x = _iterate(sparse, u, c, factor, rhs, x0, tol=tol, sqrt_accuracy=sqrt_accuracy)
+    prep.warm[name] = x
+    return x
+
+
+def _solve_direct(
+    prep: Prepared,
+    op: Operator,
+    weight: NDArray[np.float64],
+    factor: float,
+    rhs: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The system of :func:`_solve_policy_system` solved exactly; ``rhs`` ``(S,)`` or ``(S, k)``.
+
+    Dense LAPACK up to ``DENSE_SOLVE_MAX_STATES`` states, else sparse LU of the sparse part and
+    Sherman–Morrison for the rank-one part.
+    """
+    s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
         return np.asarray(np.linalg.solve(a_mat, rhs))
     sparse, u, c = prep.sparse_policy_matrix(op, weight)
-    if s >= ITERATIVE_MIN_STATES:
-        x0 = prep.warm.get(name, np.zeros(s))
-        x = _iterate(sparse, u, c, factor, rhs, x0, tol=tol, sqrt_accuracy=sqrt_accuracy)
-        prep.warm[name] = x
-        return x
     lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
     x = np.asarray(lu.solve(rhs), dtype=np.float64)
     if np.any(u):
         a0_u = np.asarray(lu.solve(u), dtype=np.float64)
-        x = x + a0_u * (factor * float(c @ x) / (1.0 - factor * float(c @ a0_u)))
+        scale = factor * (c @ x) / (1.0 - factor * float(c @ a0_u))
+        x = x + (np.outer(a0_u, scale) if x.ndim == 2 else a0_u * scale)
     return x
 
 
@@ -321,6 +340,15 @@ def _iterate(
             return x
 
 
+def _duipi_spread(
+    prep: Prepared, q: NDArray[np.float64], v_ext: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64]:
+    """``c · (Σp d² − Σp² d²)`` per row with ``d = R + γV``: DUIPI's transition variance."""
+    est = prep.estimate
+    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
+    return np.asarray(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2))
+
+
 def diagonal_values(
     prep: Prepared,
     pi: NDArray[np.float64],
@@ -342,10 +370,8 @@ def diagonal_values(
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     if not need_sigma:
         return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
-    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
     # Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0; clip the rounding as in the full evaluation.
-    u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2), 0.0)
-    u = u + est.p2_var_r
+    u = np.maximum(_duipi_spread(prep, q, v_ext, gamma), 0.0) + est.p2_var_r
     var_v = _solve_policy_system(
         prep,
         prep.P2,
@@ -360,3 +386,62 @@ def diagonal_values(
     var_q = u + gamma**2 * prep.P2.matvec(prep.extend(var_v))
     start_var = 0.0 if start is None else float(start**2 @ var_v)
     return Values(q, var_q, v, var_v, start_var, residual)
+
+
+def diagonal_sensitivity(
+    prep: Prepared,
+    pi: NDArray[np.float64],
+    gamma: float,
+    values: Values,
+    plus: NDArray[np.int64],
+    minus: NDArray[np.int64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Derivatives of the DUIPI evaluation's Q and σQ² along moves of probability mass.
+
+    Direction j moves mass from row ``minus[j]`` to row ``plus[j]`` of the same state s:
+    ``δπ = e_plus − e_minus``. Differentiating the fixed point of eqs. 26–30 for a fixed π
+    (``V = Π Q``, ``Q = r + γ P V``, ``σV² = Π² σQ²``, ``σQ² = U(V) + γ² P2 σV²``) gives
+
+        δV = W₁ (δΠ Q),                    δQ = γ P δV,
+        δU = c ∘ (2γ (PR − P2R) δV + 2γ² (P − P2)(V ∘ δV)),
+        δσV² = W₂ (δ(Π²) σQ² + Π² δU),     δσQ² = δU + γ² P2 δσV²,
+
+    with ``W₁ = (I − γ Π P)⁻¹``, ``W₂ = (I − γ² Π² P2)⁻¹``, ``(δΠ Q)_s = Q(plus) − Q(minus)``
+    and ``(δ(Π²) σQ²)_s = 2π(plus) σQ²(plus) − 2π(minus) σQ²(minus)``. (U is clipped at 0
+    only against rounding: where its spread Σ p(1 − p) d² vanishes, so does its derivative.)
+
+    Args:
+        prep: The prepared estimate.
+        pi: Shape ``(n,)``; the policy ``values`` belong to.
+        gamma: γ.
+        values: The diagonal evaluation of ``pi``.
+        plus: Shape ``(m,)``; rows receiving mass.
+        minus: Shape ``(m,)``; rows giving it, in the same states.
+
+    Returns:
+        ``(dq, dvar_q)``, each of shape ``(n, m)``; None from ``ITERATIVE_MIN_STATES`` states
+        on, where the policy systems are only solved iteratively.
+    """
+    s = prep.n_states
+    if s >= ITERATIVE_MIN_STATES:
+        return None
+    est = prep.estimate
+    m = plus.size
+    cols = np.arange(m)
+    state = prep.state_of_row[plus]
+    rhs = np.zeros((s, m))
+    rhs[state, cols] = values.q[plus] - values.q[minus]
+    dv = _solve_direct(prep, prep.P, pi, gamma, rhs)
+    dv_ext = np.vstack([dv, np.zeros((1, m))])
+    dq = gamma * prep.P.matvec(dv_ext)
+    v_ext = prep.extend(values.v)
+    v_dv = v_ext[:, None] * dv_ext
+    du = 2.0 * gamma * (prep.PR.matvec(dv_ext) - prep.P2R.matvec(dv_ext))
+    du += 2.0 * gamma**2 * (prep.P.matvec(v_dv) - prep.P2.matvec(v_dv))
+    du *= est.cov_scale[:, None]
+    rhs2 = (pi**2)[:, None] * du
+    rhs2 = rhs2.reshape(s, prep.n_actions, m).sum(axis=1)
+    rhs2[state, cols] += 2.0 * (pi[plus] * values.var_q[plus] - pi[minus] * values.var_q[minus])
+    dvar_v = _solve_direct(prep, prep.P2, pi**2, gamma**2, rhs2)
+    dvar_q = du + gamma**2 * prep.P2.matvec(np.vstack([dvar_v, np.zeros((1, m))]))
+    return np.asarray(dq), np.asarray(dvar_q)

@@ -17,11 +17,13 @@ Three schedules:
 - ``fast`` (default for stochastic policies): policy iteration first; a deterministic fixed
   point is also the fixed point of eqs. 17–18 (Λ leaves it alone). If it oscillates, the
   policies of the cycle name the candidate support of π, and the indifference equations
-  ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities
-  with ``scipy.optimize.root`` (df-sane). The result is verified against the limit condition of the
+  ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities:
+  by Newton's method where the evaluation has derivatives (DUIPI), a step that would leave
+  the simplex stopping at its boundary; otherwise by ``scipy.optimize.root`` (df-sane, then
+  MINPACK's hybrid method). The result is verified against the limit condition of the
   harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
-  adjusts the support (drops actions driven negative, adds better ones) and otherwise falls
-  back to blocks of harmonic steps, each followed by a new root-finding attempt.
+  adjusts the support (drops actions driven to 0 or below, adds better ones) and otherwise
+  falls back to blocks of harmonic steps, each followed by a new root-finding attempt.
 
 Several fixed points (NOTES item 4: for ξ < 0 several deterministic policies can be
 self-consistent). Algorithm 1 leaves the choice to its path: its first backups see short
@@ -71,7 +73,10 @@ _STALL_POLICIES = 10
 _HARMONIC_BLOCK = 40
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
-# _ROOT_FINDING: the indifference equations are solved by the derivative-free spectral
+# _ROOT_FINDING. With the evaluation's derivatives (DUIPI: diagonal_sensitivity, exact) the
+# indifference equations are solved by Newton's method: on the plant grid at ξ = 1 the
+# whole solve then converges in 65 evaluations. Without them (full matrix, whose
+# derivatives are not implemented), they are solved by the derivative-free spectral
 # residual method (scipy's df-sane) where it works, as it needs the fewest policy evaluations
 # of the root finders tried: on 4-D grid MDPs with 131 and 320 mixed states 55 and 42,
 # against 144 and 173 for Newton–Krylov, 240 for Broyden's method (Anderson mixing did not
@@ -90,6 +95,10 @@ _SUPPORT_ATTEMPTS = 6
 # df-sane's budget when that Jacobian is cheaper: on Table 1 it needs 12–19 evaluations.
 _DFSANE_MIN_EVALUATIONS = 20
 
+# Newton steps per support (each one evaluation plus backtracking) and halvings of a step.
+_NEWTON_STEPS = 30
+_LINE_SEARCH_HALVINGS = 6
+
 # A df-sane run ends early when its last ``_STALL_EVALUATIONS`` fixed-point residuals agree to
 # ``_STALL_RTOL`` (relative) and its supported equations are below ``_STALL_SOLVED`` times the
 # residual: the violation left is outside the support (see ``_solve_indifference``). Measured
@@ -100,6 +109,12 @@ _STALL_RTOL = 0.01
 _STALL_SOLVED = 0.1
 
 Evaluator = Callable[[NDArray[np.float64], bool], Values]
+# (pi_flat, its values, plus rows, minus rows) -> (dQ, dσQ²), each (n, m), along the moves of
+# mass minus -> plus; None where the evaluation has no derivatives.
+Sensitivity = Callable[
+    [NDArray[np.float64], Values, NDArray[np.int64], NDArray[np.int64]],
+    tuple[NDArray[np.float64], NDArray[np.float64]] | None,
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,8 +200,10 @@ class _Driver:
         max_iter: int,
         start: NDArray[np.float64],
         callback: Callable[[int, float], None] | None,
+        sensitivity: Sensitivity | None = None,
     ) -> None:
         self.evaluator = evaluator
+        self.sensitivity = sensitivity
         self.allowed = allowed
         self.xi = xi
         self.max_iter = max_iter
@@ -243,11 +260,15 @@ def run_joint(
     start: NDArray[np.float64],
     first_qu: NDArray[np.float64],
     callback: Callable[[int, float], None] | None,
+    sensitivity: Sensitivity | None = None,
 ) -> JointOutcome:
     """Run the joint iteration with one of the schedules described in the module docstring.
 
     Args:
         evaluator: ``(pi_flat, need_sigma) -> Values``, an exact policy evaluation.
+        sensitivity: Derivatives of the evaluation along moves of probability mass (see
+            :data:`Sensitivity`); with them the indifference equations are solved by
+            Newton's method.
         allowed: Shape ``(S, A)``; allowed actions (≥ 1 per row).
         xi: ξ.
         schedule: ``"deterministic"``, ``"harmonic"`` or ``"fast"``.
@@ -261,7 +282,7 @@ def run_joint(
     Returns:
         The outcome.
     """
-    driver = _Driver(evaluator, allowed, xi, max_iter, start, callback)
+    driver = _Driver(evaluator, allowed, xi, max_iter, start, callback, sensitivity)
     if schedule == "harmonic":
         return _harmonic(driver, tol, first_qu)
     # Two starts (see the module docstring): the tie start of Algorithm 1 (every state on
@@ -477,10 +498,12 @@ def _solve_indifference(
         return pi
 
     history: list[float] = []
+    latest: list[tuple[NDArray[np.float64], Values]] = []
 
     def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
         pi = build(x)
         values, qu, residual = driver.evaluate(pi)
+        latest[:] = [(pi, values)]
         # Sign: moving mass toward an action raises its σQ (its value now depends on itself,
         # section 4), so Q_u(a) − Q_u(last) falls as π(a) grows. df-sane steps along −F and
         # converges fastest when the Jacobian looks like a positive multiple of I, hence the
@@ -506,19 +529,99 @@ def _solve_indifference(
         return f
 
     x = x0
+    rows_free = free_s * n_actions + free_a
+    rows_last = free_s * n_actions + last[free_s]
+
+    def boundary(x: NDArray[np.float64], step: NDArray[np.float64]) -> float:
+        """The largest λ ≤ 1 with ``build(x + λ step) ≥ 0`` (free and last probabilities)."""
+        rest = 1.0 - np.bincount(free_s, weights=x, minlength=n_states)[free_s]
+        rest_step = -np.bincount(free_s, weights=step, minlength=n_states)[free_s]
+        lam = 1.0
+        for value, change in ((x, step), (rest, rest_step)):
+            falling = change < 0.0
+            if np.any(falling):
+                lam = min(lam, float(np.min(value[falling] / -change[falling])))
+        return max(lam, 0.0)
+
+    def jacobian() -> NDArray[np.float64] | None:
+        """``∂f/∂x`` at the latest evaluation, from the evaluation's sensitivities."""
+        if driver.sensitivity is None:
+            return None
+        pi, values = latest[0]
+        found = driver.sensitivity(pi.ravel(), values, rows_free, rows_last)
+        if found is None:
+            return None
+        dq, dvar_q = found
+        sigma = np.sqrt(values.var_q)[:, None]
+        dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
+        dqu = dq - driver.xi * dsigma
+        return np.asarray(dqu[rows_last] - dqu[rows_free])
+
     if x0.size:
         try:
-            # df-sane first, for at most the cost of one finite-difference Jacobian; then
-            # MINPACK's hybrid method from the same start (see _ROOT_FINDING; started from
-            # df-sane's best iterate instead it did not converge on the plant grid).
-            budget = max(x0.size + 1, _DFSANE_MIN_EVALUATIONS)
-            sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12, "maxfev": budget})
-            x = np.asarray(sol.x, dtype=np.float64)
-            if not sol.success:
-                sol = so.root(fun, x0, method="hybr")
-                x = np.asarray(sol.x, dtype=np.float64)
+            jac = None
+            if driver.sensitivity is not None:
+                f = fun(x0)
+                jac = jacobian()
+            if jac is not None:
+                x = _newton_steps(fun, jacobian, boundary, x0, f, jac)
+            else:
+                x = _derivative_free(fun, x0)
         except _Stop as found:
             return found.pi, found.values, found.qu
     pi = build(x)
     values, qu, _ = driver.evaluate(pi)
     return pi, values, qu
+
+
+def _newton_steps(
+    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    jacobian: Callable[[], NDArray[np.float64] | None],
+    boundary: Callable[[NDArray[np.float64], NDArray[np.float64]], float],
+    x: NDArray[np.float64],
+    f: NDArray[np.float64],
+    jac: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Newton's method on one support, with a backtracking line search on ``max |f|``.
+
+    A step that would make a probability negative stops at the boundary of the simplex
+    instead and ends the run: the action that reached 0 leaves the support in the caller's
+    update (an active-set step). ``fun`` ends the iteration by raising :class:`_Stop`
+    (solved, or stalled on a support that misses an action); otherwise it runs
+    ``_NEWTON_STEPS`` steps.
+    """
+    for _ in range(_NEWTON_STEPS):
+        # Least squares: at a degenerate support (two actions with identical rows) the
+        # Jacobian is singular and the minimum-norm step is the sensible one.
+        step = np.asarray(np.linalg.lstsq(jac, -f, rcond=None)[0], dtype=np.float64)
+        reach = boundary(x, step)
+        if reach < 1.0:
+            return np.maximum(x + reach * step, 0.0)
+        size = float(np.max(np.abs(f)))
+        lam = 1.0
+        for _ in range(_LINE_SEARCH_HALVINGS):
+            trial = x + lam * step
+            f_trial = fun(trial)
+            if float(np.max(np.abs(f_trial))) < size:
+                break
+            lam /= 2.0
+        x, f = trial, f_trial
+        new_jac = jacobian()
+        if new_jac is None:
+            break
+        jac = new_jac
+    return x
+
+
+def _derivative_free(
+    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]], x0: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """df-sane, then MINPACK's hybrid method (see _ROOT_FINDING); ``fun`` may raise _Stop."""
+    # df-sane first, for at most the cost of one finite-difference Jacobian; then MINPACK's
+    # hybrid method from the same start (started from df-sane's best iterate instead it did
+    # not converge on the plant grid).
+    budget = max(x0.size + 1, _DFSANE_MIN_EVALUATIONS)
+    sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12, "maxfev": budget})
+    if not sol.success:
+        sol = so.root(fun, x0, method="hybr")
+    return np.asarray(sol.x, dtype=np.float64)

@@ -15,6 +15,7 @@ from core.estimate import Estimate
 from core.solvers._evaluation import (
     FULL_EVALUATION_MAX_STATES,
     Values,
+    diagonal_sensitivity,
     diagonal_values,
     full_values,
 )
@@ -241,6 +242,14 @@ def solve(
     def evaluator(pi: NDArray[np.float64], need_sigma: bool) -> Values:
         return _values(prep, pi, gamma, inner, d0, inner_tol, need_sigma)
 
+    def sensitivity(
+        pi: NDArray[np.float64],
+        values: Values,
+        plus: NDArray[np.int64],
+        minus: NDArray[np.int64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        return diagonal_sensitivity(prep, pi, gamma, values, plus, minus)
+
     outcome = run_joint(
         evaluator,
         mask,
@@ -251,6 +260,9 @@ def solve(
         start=d0,
         first_qu=_first_qu(prep, xi, gamma, inner),
         callback=callback,
+        # Derivatives of the full-matrix evaluation are not implemented: its indifference
+        # equations are solved without them.
+        sensitivity=sensitivity if inner == "diagonal" else None,
     )
     own = _evaluation(prep, outcome.values, inner, d0)
     guarantee = own

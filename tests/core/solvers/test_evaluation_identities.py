@@ -161,3 +161,33 @@ def test_the_iterated_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30
     np.testing.assert_allclose(result.v, v, atol=TOL, rtol=0)
     np.testing.assert_allclose(result.sigma_v**2, var_v, atol=TOL, rtol=0)
     assert result.residual <= 1e-10
+
+
+@pytest.mark.parametrize("dense", [True, False])
+@pytest.mark.parametrize(("seed", "alpha"), CASES)
+def test_diagonal_sensitivities_equal_central_differences(
+    seed: int, alpha: float, dense: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from core.solvers._prepared import prepare
+
+    if not dense:
+        monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+    mdp = _mdp(seed, alpha, n_states=5, n_actions=3)
+    prep = prepare(mdp.estimate)
+    pi = _policy(seed, 5, 3).ravel()
+    values = evaluation_module.diagonal_values(prep, pi, 0.9, tol=1e-13)
+    plus = np.array([0 * 3 + 1, 2 * 3 + 0, 4 * 3 + 2, 4 * 3 + 0])
+    minus = np.array([0 * 3 + 2, 2 * 3 + 1, 4 * 3 + 0, 4 * 3 + 1])
+    found = evaluation_module.diagonal_sensitivity(prep, pi, 0.9, values, plus, minus)
+    assert found is not None
+    dq, dvar_q = found
+    h = 1e-6
+    for j in range(plus.size):
+        move = np.zeros_like(pi)
+        move[plus[j]], move[minus[j]] = h, -h
+        up = evaluation_module.diagonal_values(prep, pi + move, 0.9, tol=1e-13)
+        down = evaluation_module.diagonal_values(prep, pi - move, 0.9, tol=1e-13)
+        np.testing.assert_allclose(dq[:, j], (up.q - down.q) / (2 * h), atol=1e-7, rtol=0)
+        np.testing.assert_allclose(
+            dvar_q[:, j], (up.var_q - down.var_q) / (2 * h), atol=1e-7, rtol=0
+        )

@@ -195,7 +195,9 @@ def test_stochastic_fixed_points_on_sparse_grid_data_are_reached_and_verified(
     tol, xi = 1e-6, 1.0
     result = solve(est, xi=xi, gamma=0.95, method=method, tol=tol, max_iter=600)
     assert result.converged
-    assert "hybr" in methods  # the fallback after df-sane's budget did the work
+    # DUIPI: Newton's method on its derivatives, no derivative-free root finder; full matrix:
+    # MINPACK's hybrid method after df-sane's budget did the work.
+    assert methods == [] if method == "diagonal" else "hybr" in methods
     pi = result.policy
     assert np.all(pi >= 0.0)
     np.testing.assert_allclose(pi.sum(axis=1), 1.0, atol=1e-12)
