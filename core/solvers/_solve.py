@@ -164,11 +164,13 @@ def solve(
     construction, ``policy`` is ignored and reported as ``"deterministic"``).
 
     ``policy="deterministic"`` runs uncertainty-aware policy iteration (eq. 16); a return to
-    an earlier policy (section 4) stops it with the best policy seen (by
-    ``d0ᵀ Σ_a π Q_u``) and the "oscillating" status. ``policy="stochastic"`` runs the joint
-    iteration of eqs. 17–18 to its fixed point, where every action with π > 0 has maximal
-    Q_u. ``schedule`` chooses how: ``"fast"`` (= ``"auto"``) evaluates each policy exactly
-    and solves the indifference equations for the mixing probabilities (df-sane);
+    an earlier policy (section 4), or 10 evaluations without a better start value, stops it
+    with the best policy seen (by ``d0ᵀ Σ_a π Q_u``) and the "oscillating" status.
+    ``policy="stochastic"`` runs the joint iteration of eqs. 17–18 to its fixed point, where
+    every action with π > 0 has maximal Q_u. ``schedule`` chooses how: ``"fast"``
+    (= ``"auto"``) evaluates each policy exactly and solves the indifference equations for
+    the mixing probabilities (Newton's method for DUIPI, df-sane then MINPACK's hybrid
+    method for the full matrix);
     ``"harmonic"`` is Algorithm 1's literal Λ schedule with step 1/t (converges like 1/t;
     ``max_iter`` counts its steps), kept to show that both reach the same point.
 
