@@ -34,9 +34,9 @@ __all__ = [
     "FULL_EVALUATION_MAX_STATES",
     "ITERATIVE_MIN_STATES",
     "Values",
-    "diagonal_sensitivity",
     "diagonal_values",
     "full_values",
+    "solve_columns",
 ]
 
 # The full-matrix evaluation holds three dense S×S float64 arrays (I − γP_π, its inverse W
@@ -58,6 +58,7 @@ _SPARSE_INVERSE_MAX_FILL = 0.05
 # SuperLU had not finished one factorisation after 150 s. Below it, the exact LU solve
 # keeps the evaluation exact to rounding (what the tests against dense algebra check).
 ITERATIVE_MIN_STATES = 20_000
+_COLUMNS_RTOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,6 +253,26 @@ def _solve_policy_system(
     return x
 
 
+def solve_columns(
+    prep: Prepared,
+    op: Operator,
+    weight: NDArray[np.float64],
+    factor: float,
+    rhs: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The policy system for several right-hand sides ``(S, k)``, without warm starts.
+
+    Exact below ``ITERATIVE_MIN_STATES`` states; beyond, iterated from 0 to
+    ``_COLUMNS_RTOL`` of the largest possible entry, ``‖rhs‖∞ / (1 − factor)`` (what the
+    derivatives of the evaluation need, which only steer Newton's method).
+    """
+    if prep.n_states < ITERATIVE_MIN_STATES:
+        return _solve_direct(prep, op, weight, factor, rhs)
+    sparse, u, c = prep.sparse_policy_matrix(op, weight)
+    tol = _COLUMNS_RTOL * max(float(np.max(np.abs(rhs), initial=0.0)) / (1.0 - factor), 1e-300)
+    return _iterate(sparse, u, c, factor, rhs, np.zeros_like(rhs), tol=tol, sqrt_accuracy=False)
+
+
 def _solve_direct(
     prep: Prepared,
     op: Operator,
@@ -320,7 +341,7 @@ def _iterate(
         # product with the policy matrix.
         new = sparse @ x
         if has_low_rank:
-            new += u * float(c @ x)
+            new += np.multiply.outer(u, c @ x)
         new *= factor
         new += rhs
         if sqrt_accuracy:
@@ -386,62 +407,3 @@ def diagonal_values(
     var_q = u + gamma**2 * prep.P2.matvec(prep.extend(var_v))
     start_var = 0.0 if start is None else float(start**2 @ var_v)
     return Values(q, var_q, v, var_v, start_var, residual)
-
-
-def diagonal_sensitivity(
-    prep: Prepared,
-    pi: NDArray[np.float64],
-    gamma: float,
-    values: Values,
-    plus: NDArray[np.int64],
-    minus: NDArray[np.int64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """Derivatives of the DUIPI evaluation's Q and σQ² along moves of probability mass.
-
-    Direction j moves mass from row ``minus[j]`` to row ``plus[j]`` of the same state s:
-    ``δπ = e_plus − e_minus``. Differentiating the fixed point of eqs. 26–30 for a fixed π
-    (``V = Π Q``, ``Q = r + γ P V``, ``σV² = Π² σQ²``, ``σQ² = U(V) + γ² P2 σV²``) gives
-
-        δV = W₁ (δΠ Q),                    δQ = γ P δV,
-        δU = c ∘ (2γ (PR − P2R) δV + 2γ² (P − P2)(V ∘ δV)),
-        δσV² = W₂ (δ(Π²) σQ² + Π² δU),     δσQ² = δU + γ² P2 δσV²,
-
-    with ``W₁ = (I − γ Π P)⁻¹``, ``W₂ = (I − γ² Π² P2)⁻¹``, ``(δΠ Q)_s = Q(plus) − Q(minus)``
-    and ``(δ(Π²) σQ²)_s = 2π(plus) σQ²(plus) − 2π(minus) σQ²(minus)``. (U is clipped at 0
-    only against rounding: where its spread Σ p(1 − p) d² vanishes, so does its derivative.)
-
-    Args:
-        prep: The prepared estimate.
-        pi: Shape ``(n,)``; the policy ``values`` belong to.
-        gamma: γ.
-        values: The diagonal evaluation of ``pi``.
-        plus: Shape ``(m,)``; rows receiving mass.
-        minus: Shape ``(m,)``; rows giving it, in the same states.
-
-    Returns:
-        ``(dq, dvar_q)``, each of shape ``(n, m)``; None from ``ITERATIVE_MIN_STATES`` states
-        on, where the policy systems are only solved iteratively.
-    """
-    s = prep.n_states
-    if s >= ITERATIVE_MIN_STATES:
-        return None
-    est = prep.estimate
-    m = plus.size
-    cols = np.arange(m)
-    state = prep.state_of_row[plus]
-    rhs = np.zeros((s, m))
-    rhs[state, cols] = values.q[plus] - values.q[minus]
-    dv = _solve_direct(prep, prep.P, pi, gamma, rhs)
-    dv_ext = np.vstack([dv, np.zeros((1, m))])
-    dq = gamma * prep.P.matvec(dv_ext)
-    v_ext = prep.extend(values.v)
-    v_dv = v_ext[:, None] * dv_ext
-    du = 2.0 * gamma * (prep.PR.matvec(dv_ext) - prep.P2R.matvec(dv_ext))
-    du += 2.0 * gamma**2 * (prep.P.matvec(v_dv) - prep.P2.matvec(v_dv))
-    du *= est.cov_scale[:, None]
-    rhs2 = (pi**2)[:, None] * du
-    rhs2 = rhs2.reshape(s, prep.n_actions, m).sum(axis=1)
-    rhs2[state, cols] += 2.0 * (pi[plus] * values.var_q[plus] - pi[minus] * values.var_q[minus])
-    dvar_v = _solve_direct(prep, prep.P2, pi**2, gamma**2, rhs2)
-    dvar_q = du + gamma**2 * prep.P2.matvec(np.vstack([dvar_v, np.zeros((1, m))]))
-    return np.asarray(dq), np.asarray(dvar_q)

@@ -17,10 +17,10 @@ Three schedules:
 - ``fast`` (default for stochastic policies): policy iteration first; a deterministic fixed
   point is also the fixed point of eqs. 17–18 (Λ leaves it alone). If it oscillates, the
   policies of the cycle name the candidate support of π, and the indifference equations
-  ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities:
-  by Newton's method where the evaluation has derivatives (DUIPI), a step that would leave
-  the simplex stopping at its boundary; otherwise by ``scipy.optimize.root`` (df-sane, then
-  MINPACK's hybrid method). The result is verified against the limit condition of the
+  ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities
+  by Newton's method on the evaluation's exact derivatives (``_sensitivity``), a step that
+  would leave the simplex stopping at its boundary. The result is verified against the limit
+  condition of the
   harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
   adjusts the support (drops actions driven to 0 or below, adds better ones) and otherwise
   falls back to blocks of harmonic steps, each followed by a new root-finding attempt.
@@ -50,7 +50,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize as so
 from numpy.typing import NDArray
 
 from core.solvers._evaluation import Values
@@ -73,47 +72,39 @@ _STALL_POLICIES = 10
 _HARMONIC_BLOCK = 40
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
-# _ROOT_FINDING. With the evaluation's derivatives (DUIPI: diagonal_sensitivity, exact) the
-# indifference equations are solved by Newton's method: on the plant grid at ξ = 1 the
-# whole solve then converges in 65 evaluations. Without them (full matrix, whose
-# derivatives are not implemented), they are solved by the derivative-free spectral
-# residual method (scipy's df-sane) where it works, as it needs the fewest policy evaluations
-# of the root finders tried: on 4-D grid MDPs with 131 and 320 mixed states 55 and 42,
-# against 144 and 173 for Newton–Krylov, 240 for Broyden's method (Anderson mixing did not
-# converge); on Table 1 12–19 per ξ against 16–44 for MINPACK's hybrid method with a
-# finite-difference Jacobian. But df-sane assumes a Jacobian not far from a positive
-# multiple of I, and on the 1296-cell plant grid of bench/plant_grid.py (DUIPI, ξ = 1) it is
-# not: a finite-difference Jacobian on the 101 free probabilities near the fixed point has
-# condition number 83 and 8 negative diagonal entries, Newton's method with it solves the
-# equations to 1e-15 in 3 steps, and df-sane does not get below 1e-2 in 400 evaluations
-# (also when preconditioned by the signed diagonal). So df-sane gets the cost of one
-# finite-difference Jacobian (free unknowns + 1 evaluations, at least
-# _DFSANE_MIN_EVALUATIONS), and then MINPACK's hybrid
-# method (finite-difference Jacobian, Broyden updates, trust region) takes over, which
-# converged there: 429 evaluations in all, against no convergence in 1000 before.
-
-# df-sane's budget when that Jacobian is cheaper: on Table 1 it needs 12–19 evaluations.
-_DFSANE_MIN_EVALUATIONS = 20
+# Root finding on the indifference equations: Newton's method with the exact Jacobian
+# (from ``core.solvers._sensitivity``; one Jacobian costs about one evaluation). The
+# derivative-free spectral residual method (scipy's df-sane) used before needs fewer
+# evaluations where it works (on 4-D grid MDPs with 131 and 320 mixed states 55 and 42,
+# against 144 and 173 for Newton–Krylov, 240 for Broyden's method), but it assumes a Jacobian
+# not far from a positive multiple of I, and on the 1296-cell plant grid of
+# bench/plant_grid.py (ξ = 1) it is not: near the fixed point the Jacobian on DUIPI's 101
+# free probabilities has condition number 83 and 8 negative diagonal entries. There df-sane
+# did not get below 1e-2 in 400 evaluations (also when preconditioned by the signed
+# diagonal), MINPACK's hybrid method (finite-difference Jacobian) needed 429 evaluations for
+# the whole solve, and Newton's method with the exact Jacobian 65 (DUIPI) and 172 (full
+# matrix, which had not converged in 1000 evaluations before).
 
 # Newton steps per support (each one evaluation plus backtracking) and halvings of a step.
 _NEWTON_STEPS = 30
 _LINE_SEARCH_HALVINGS = 6
 
-# A df-sane run ends early when its last ``_STALL_EVALUATIONS`` fixed-point residuals agree to
-# ``_STALL_RTOL`` (relative) and its supported equations are below ``_STALL_SOLVED`` times the
-# residual: the violation left is outside the support (see ``_solve_indifference``). Measured
-# on the plant grid: in the stalls the supported equations fall to 0.3–5 % of a residual
-# that repeats to three digits; while df-sane still makes progress they carry all of it.
+# Root finding on one support ends early when its last ``_STALL_EVALUATIONS`` fixed-point
+# residuals agree to ``_STALL_RTOL`` (relative) and its supported equations are below
+# ``_STALL_SOLVED`` times the residual: the violation left is outside the support (see
+# ``_solve_indifference``). Measured on the plant grid (with df-sane): in the stalls the
+# supported equations fall to 0.3–5 % of a residual that repeats to three digits; while the
+# root finder still makes progress they carry all of it.
 _STALL_EVALUATIONS = 3
 _STALL_RTOL = 0.01
 _STALL_SOLVED = 0.1
 
 Evaluator = Callable[[NDArray[np.float64], bool], Values]
-# (pi_flat, its values, plus rows, minus rows) -> (dQ, dσQ²), each (n, m), along the moves of
-# mass minus -> plus; None where the evaluation has no derivatives.
+# (pi_flat, its values, plus rows, minus rows, rows) -> (dQ, dσQ²) at rows, each (k, m),
+# along the moves of mass minus -> plus (core.solvers._sensitivity).
 Sensitivity = Callable[
-    [NDArray[np.float64], Values, NDArray[np.int64], NDArray[np.int64]],
-    tuple[NDArray[np.float64], NDArray[np.float64]] | None,
+    [NDArray[np.float64], Values, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]],
+    tuple[NDArray[np.float64], NDArray[np.float64]],
 ]
 
 
@@ -200,7 +191,7 @@ class _Driver:
         max_iter: int,
         start: NDArray[np.float64],
         callback: Callable[[int, float], None] | None,
-        sensitivity: Sensitivity | None = None,
+        sensitivity: Sensitivity,
     ) -> None:
         self.evaluator = evaluator
         self.sensitivity = sensitivity
@@ -260,15 +251,14 @@ def run_joint(
     start: NDArray[np.float64],
     first_qu: NDArray[np.float64],
     callback: Callable[[int, float], None] | None,
-    sensitivity: Sensitivity | None = None,
+    sensitivity: Sensitivity,
 ) -> JointOutcome:
     """Run the joint iteration with one of the schedules described in the module docstring.
 
     Args:
         evaluator: ``(pi_flat, need_sigma) -> Values``, an exact policy evaluation.
         sensitivity: Derivatives of the evaluation along moves of probability mass (see
-            :data:`Sensitivity`); with them the indifference equations are solved by
-            Newton's method.
+            :data:`Sensitivity`), for Newton's method on the indifference equations.
         allowed: Shape ``(S, A)``; allowed actions (≥ 1 per row).
         xi: ξ.
         schedule: ``"deterministic"``, ``"harmonic"`` or ``"fast"``.
@@ -459,7 +449,7 @@ def _newton(
 
 
 class _Stop(Exception):
-    """Raised inside the df-sane callback to end root finding at the current iterate."""
+    """Raised by the indifference residual to end root finding at the current iterate."""
 
     def __init__(self, pi: NDArray[np.float64], values: Values, qu: NDArray[np.float64]) -> None:
         super().__init__("root finding stopped early")
@@ -504,19 +494,14 @@ def _solve_indifference(
         pi = build(x)
         values, qu, residual = driver.evaluate(pi)
         latest[:] = [(pi, values)]
-        # Sign: moving mass toward an action raises its σQ (its value now depends on itself,
-        # section 4), so Q_u(a) − Q_u(last) falls as π(a) grows. df-sane steps along −F and
-        # converges fastest when the Jacobian looks like a positive multiple of I, hence the
-        # residual Q_u(last) − Q_u(a): a step then moves mass toward the better action, like Λ.
         f = np.asarray(qu[free_s, last[free_s]] - qu[free_s, free_a])
         # Two early ends, both decided by the caller's verification and support update:
-        # the first iterate that passes the verification of ``_newton`` is the answer
-        # (df-sane's own rule, fatol on the supported equations, would spend evaluations
-        # below ``tol`` and one more to re-evaluate its solution); and once the supported
-        # equations are nearly solved while the fixed-point residual stays put, the rest of
-        # the violation lies outside this support (a better unsupported action, π < 0), which
-        # no df-sane step can remove. On the 1296-state plant grid at ξ = 2 the stalls cost
-        # 13 evaluations per wrong support.
+        # the first iterate that passes the verification of ``_newton`` is the answer (a
+        # rule on the supported equations alone would spend evaluations below ``tol`` and
+        # one more to re-evaluate the solution); and once the supported equations are
+        # nearly solved while the fixed-point residual stays put, the rest of the violation
+        # lies outside this support (a better unsupported action, π < 0), which no step on
+        # this support can remove.
         history.append(residual)
         settled = (
             len(history) >= _STALL_EVALUATIONS
@@ -543,30 +528,19 @@ def _solve_indifference(
                 lam = min(lam, float(np.min(value[falling] / -change[falling])))
         return max(lam, 0.0)
 
-    def jacobian() -> NDArray[np.float64] | None:
+    def jacobian() -> NDArray[np.float64]:
         """``∂f/∂x`` at the latest evaluation, from the evaluation's sensitivities."""
-        if driver.sensitivity is None:
-            return None
         pi, values = latest[0]
-        found = driver.sensitivity(pi.ravel(), values, rows_free, rows_last)
-        if found is None:
-            return None
-        dq, dvar_q = found
-        sigma = np.sqrt(values.var_q)[:, None]
+        rows = np.concatenate([rows_last, rows_free])
+        dq, dvar_q = driver.sensitivity(pi.ravel(), values, rows_free, rows_last, rows)
+        sigma = np.sqrt(values.var_q[rows])[:, None]
         dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
         dqu = dq - driver.xi * dsigma
-        return np.asarray(dqu[rows_last] - dqu[rows_free])
+        return np.asarray(dqu[: rows_last.size] - dqu[rows_last.size :])
 
     if x0.size:
         try:
-            jac = None
-            if driver.sensitivity is not None:
-                f = fun(x0)
-                jac = jacobian()
-            if jac is not None:
-                x = _newton_steps(fun, jacobian, boundary, x0, f, jac)
-            else:
-                x = _derivative_free(fun, x0)
+            x = _newton_steps(fun, jacobian, boundary, x0)
         except _Stop as found:
             return found.pi, found.values, found.qu
     pi = build(x)
@@ -576,11 +550,9 @@ def _solve_indifference(
 
 def _newton_steps(
     fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-    jacobian: Callable[[], NDArray[np.float64] | None],
+    jacobian: Callable[[], NDArray[np.float64]],
     boundary: Callable[[NDArray[np.float64], NDArray[np.float64]], float],
     x: NDArray[np.float64],
-    f: NDArray[np.float64],
-    jac: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Newton's method on one support, with a backtracking line search on ``max |f|``.
 
@@ -590,7 +562,9 @@ def _newton_steps(
     (solved, or stalled on a support that misses an action); otherwise it runs
     ``_NEWTON_STEPS`` steps.
     """
+    f = fun(x)
     for _ in range(_NEWTON_STEPS):
+        jac = jacobian()
         # Least squares: at a degenerate support (two actions with identical rows) the
         # Jacobian is singular and the minimum-norm step is the sensible one.
         step = np.asarray(np.linalg.lstsq(jac, -f, rcond=None)[0], dtype=np.float64)
@@ -606,22 +580,4 @@ def _newton_steps(
                 break
             lam /= 2.0
         x, f = trial, f_trial
-        new_jac = jacobian()
-        if new_jac is None:
-            break
-        jac = new_jac
     return x
-
-
-def _derivative_free(
-    fun: Callable[[NDArray[np.float64]], NDArray[np.float64]], x0: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """df-sane, then MINPACK's hybrid method (see _ROOT_FINDING); ``fun`` may raise _Stop."""
-    # df-sane first, for at most the cost of one finite-difference Jacobian; then MINPACK's
-    # hybrid method from the same start (started from df-sane's best iterate instead it did
-    # not converge on the plant grid).
-    budget = max(x0.size + 1, _DFSANE_MIN_EVALUATIONS)
-    sol = so.root(fun, x0, method="df-sane", options={"fatol": 1e-12, "maxfev": budget})
-    if not sol.success:
-        sol = so.root(fun, x0, method="hybr")
-    return np.asarray(sol.x, dtype=np.float64)

@@ -15,7 +15,6 @@ from core.estimate import Estimate
 from core.solvers._evaluation import (
     FULL_EVALUATION_MAX_STATES,
     Values,
-    diagonal_sensitivity,
     diagonal_values,
     full_values,
 )
@@ -23,6 +22,7 @@ from core.solvers._joint import run_joint
 from core.solvers._prepared import Prepared, prepare
 from core.solvers._qm import run_qm
 from core.solvers._results import Evaluation, SolveResult
+from core.solvers._sensitivity import diagonal_sensitivity, full_sensitivity
 from core.solvers._status import STATUS_MESSAGES, QModificationWarning, Status
 from core.solvers._validation import (
     check_choice,
@@ -169,8 +169,7 @@ def solve(
     ``policy="stochastic"`` runs the joint iteration of eqs. 17–18 to its fixed point, where
     every action with π > 0 has maximal Q_u. ``schedule`` chooses how: ``"fast"``
     (= ``"auto"``) evaluates each policy exactly and solves the indifference equations for
-    the mixing probabilities (Newton's method for DUIPI, df-sane then MINPACK's hybrid
-    method for the full matrix);
+    the mixing probabilities (Newton's method on the evaluation's exact derivatives);
     ``"harmonic"`` is Algorithm 1's literal Λ schedule with step 1/t (converges like 1/t;
     ``max_iter`` counts its steps), kept to show that both reach the same point.
 
@@ -249,8 +248,11 @@ def solve(
         values: Values,
         plus: NDArray[np.int64],
         minus: NDArray[np.int64],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        return diagonal_sensitivity(prep, pi, gamma, values, plus, minus)
+        rows: NDArray[np.int64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if inner == "full":
+            return full_sensitivity(prep, pi, gamma, values, plus, minus, rows)
+        return diagonal_sensitivity(prep, pi, gamma, values, plus, minus, rows)
 
     outcome = run_joint(
         evaluator,
@@ -262,9 +264,7 @@ def solve(
         start=d0,
         first_qu=_first_qu(prep, xi, gamma, inner),
         callback=callback,
-        # Derivatives of the full-matrix evaluation are not implemented: its indifference
-        # equations are solved without them.
-        sensitivity=sensitivity if inner == "diagonal" else None,
+        sensitivity=sensitivity,
     )
     own = _evaluation(prep, outcome.values, inner, d0)
     guarantee = own

@@ -163,31 +163,38 @@ def test_the_iterated_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30
     assert result.residual <= 1e-10
 
 
+@pytest.mark.parametrize("method", ["diagonal", "full"])
 @pytest.mark.parametrize("dense", [True, False])
 @pytest.mark.parametrize(("seed", "alpha"), CASES)
-def test_diagonal_sensitivities_equal_central_differences(
-    seed: int, alpha: float, dense: bool, monkeypatch: pytest.MonkeyPatch
+def test_sensitivities_equal_central_differences_of_the_evaluation(
+    seed: int, alpha: float, dense: bool, method: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    from core.solvers import _sensitivity
     from core.solvers._prepared import prepare
 
     if not dense:
         monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+        monkeypatch.setattr(evaluation_module, "_SPARSE_INVERSE_MAX_FILL", 2.0)
+    values_of = getattr(evaluation_module, f"{method}_values")
     mdp = _mdp(seed, alpha, n_states=5, n_actions=3)
     prep = prepare(mdp.estimate)
     pi = _policy(seed, 5, 3).ravel()
-    values = evaluation_module.diagonal_values(prep, pi, 0.9, tol=1e-13)
+    values = values_of(prep, pi, 0.9, tol=1e-13)
     plus = np.array([0 * 3 + 1, 2 * 3 + 0, 4 * 3 + 2, 4 * 3 + 0])
     minus = np.array([0 * 3 + 2, 2 * 3 + 1, 4 * 3 + 0, 4 * 3 + 1])
-    found = evaluation_module.diagonal_sensitivity(prep, pi, 0.9, values, plus, minus)
+    rows = np.array([0, 1, 2, 7, 12, 13, 14, 6])
+    sensitivity = getattr(_sensitivity, f"{method}_sensitivity")
+    found = sensitivity(prep, pi, 0.9, values, plus, minus, rows)
     assert found is not None
     dq, dvar_q = found
+    assert dq.shape == dvar_q.shape == (rows.size, plus.size)
     h = 1e-6
     for j in range(plus.size):
         move = np.zeros_like(pi)
         move[plus[j]], move[minus[j]] = h, -h
-        up = evaluation_module.diagonal_values(prep, pi + move, 0.9, tol=1e-13)
-        down = evaluation_module.diagonal_values(prep, pi - move, 0.9, tol=1e-13)
-        np.testing.assert_allclose(dq[:, j], (up.q - down.q) / (2 * h), atol=1e-7, rtol=0)
-        np.testing.assert_allclose(
-            dvar_q[:, j], (up.var_q - down.var_q) / (2 * h), atol=1e-7, rtol=0
-        )
+        up = values_of(prep, pi + move, 0.9, tol=1e-13)
+        down = values_of(prep, pi - move, 0.9, tol=1e-13)
+        central_q = (up.q - down.q)[rows] / (2 * h)
+        central_var = (up.var_q - down.var_q)[rows] / (2 * h)
+        np.testing.assert_allclose(dq[:, j], central_q, atol=1e-7, rtol=0)
+        np.testing.assert_allclose(dvar_q[:, j], central_var, atol=1e-7, rtol=0)

@@ -139,6 +139,7 @@ def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() 
         start=np.full(n_states, 1.0 / n_states),
         first_qu=np.zeros((n_states, 2)),
         callback=None,
+        sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
     )
     assert outcome.status == Status.OSCILLATING
     # The first evaluation is the best; the run ends after _STALL_POLICIES without progress.
@@ -176,28 +177,24 @@ def _grid_estimate(side: int, n: int, seed: int):
     return fit(counts, DirichletTransitions(1.0 / side**2), MeanRewards())
 
 
-# Sparse grid data on which df-sane alone did not reach the fixed point in 600 evaluations.
-@pytest.mark.parametrize(("seed", "method"), [(3, "diagonal"), (9, "full")])
+# Sparse grid data on which df-sane, the root finder used before Newton's method, did not
+# reach the fixed point in 600 evaluations. "iterative": the policy systems (and the
+# derivatives' systems) solved by the iteration used from ITERATIVE_MIN_STATES states on.
+@pytest.mark.parametrize(
+    ("seed", "method", "iterative"),
+    [(3, "diagonal", False), (9, "full", False), (3, "diagonal", True)],
+)
 def test_stochastic_fixed_points_on_sparse_grid_data_are_reached_and_verified(
-    seed: int, method: str, monkeypatch: pytest.MonkeyPatch
+    seed: int, method: str, iterative: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import core.solvers._joint as joint_module
+    import core.solvers._evaluation as evaluation_module
 
-    methods: list[str] = []
-    root = joint_module.so.root
-
-    def recording_root(fun, x0, method, **kwargs):
-        methods.append(method)
-        return root(fun, x0, method=method, **kwargs)
-
-    monkeypatch.setattr(joint_module.so, "root", recording_root)
+    if iterative:
+        monkeypatch.setattr(evaluation_module, "ITERATIVE_MIN_STATES", 0)
     est = _grid_estimate(5, 100, seed)
     tol, xi = 1e-6, 1.0
     result = solve(est, xi=xi, gamma=0.95, method=method, tol=tol, max_iter=600)
     assert result.converged
-    # DUIPI: Newton's method on its derivatives, no derivative-free root finder; full matrix:
-    # MINPACK's hybrid method after df-sane's budget did the work.
-    assert methods == [] if method == "diagonal" else "hybr" in methods
     pi = result.policy
     assert np.all(pi >= 0.0)
     np.testing.assert_allclose(pi.sum(axis=1), 1.0, atol=1e-12)
