@@ -548,6 +548,22 @@ def _solve_indifference(
     return pi, values, qu
 
 
+def _newton_direction(jac: NDArray[np.float64], f: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``−J⁻¹ f`` by LU; least squares where J is singular.
+
+    A degenerate support (two actions with identical rows) makes J singular, and then the
+    minimum-norm step is the sensible one. LU first because SVD-based least squares costs
+    several times more: on 700 unknowns (plant_walk.py, full matrix) it dominated the solve.
+    """
+    try:
+        step = np.linalg.solve(jac, -f)
+    except np.linalg.LinAlgError:
+        step = np.linalg.lstsq(jac, -f, rcond=None)[0]
+    if not np.all(np.isfinite(step)):
+        step = np.linalg.lstsq(jac, -f, rcond=None)[0]
+    return np.asarray(step, dtype=np.float64)
+
+
 def _newton_steps(
     fun: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     jacobian: Callable[[], NDArray[np.float64]],
@@ -556,6 +572,9 @@ def _newton_steps(
 ) -> NDArray[np.float64]:
     """Newton's method on one support, with a backtracking line search on ``max |f|``.
 
+    The exact Jacobian is taken at the start and after every step that needed backtracking;
+    full steps update it by Broyden's rank-one formula instead, which costs nothing beyond
+    the step's evaluation (an exact Jacobian of the full matrix costs about two evaluations).
     A step that would make a probability negative stops at the boundary of the simplex
     instead and ends the run: the action that reached 0 leaves the support in the caller's
     update (an active-set step). ``fun`` ends the iteration by raising :class:`_Stop`
@@ -563,11 +582,9 @@ def _newton_steps(
     ``_NEWTON_STEPS`` steps.
     """
     f = fun(x)
+    jac = jacobian()
     for _ in range(_NEWTON_STEPS):
-        jac = jacobian()
-        # Least squares: at a degenerate support (two actions with identical rows) the
-        # Jacobian is singular and the minimum-norm step is the sensible one.
-        step = np.asarray(np.linalg.lstsq(jac, -f, rcond=None)[0], dtype=np.float64)
+        step = _newton_direction(jac, f)
         reach = boundary(x, step)
         if reach < 1.0:
             return np.maximum(x + reach * step, 0.0)
@@ -579,5 +596,10 @@ def _newton_steps(
             if float(np.max(np.abs(f_trial))) < size:
                 break
             lam /= 2.0
+        if lam == 1.0:
+            # Broyden's good update: the new J maps this step onto the change it caused.
+            jac = jac + np.outer(f_trial - f - jac @ step, step) / float(step @ step)
+        else:
+            jac = jacobian()
         x, f = trial, f_trial
     return x

@@ -136,18 +136,23 @@ def full_sensitivity(
     w = _policy_inverse(prep, pi, gamma)
     w_ext = _extend_rows(w)
     dv_ext = _extend_rows(w[:, state] * dq_move)
-    dq = gamma * prep.P.matvec(dv_ext)
     v_ext = prep.extend(values.v)
     second = est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
-    u_raw = est.cov_scale * (second - values.q**2)
-    u = np.maximum(u_raw, 0.0) + est.p2_var_r
-    du = 2.0 * gamma * prep.PR.matvec(dv_ext) + 2.0 * gamma**2 * prep.P.matvec(
-        v_ext[:, None] * dv_ext
-    )
-    du = est.cov_scale[:, None] * (du - 2.0 * values.q[:, None] * dq)
+    u = np.maximum(est.cov_scale * (second - values.q**2), 0.0) + est.p2_var_r
+    # δU and δQ only where they are used: at ``rows`` and where π > 0 (δD weighs δU by π²),
+    # (k, m) arrays instead of (n, m).
+    need = np.union1d(np.flatnonzero(pi > 0.0), rows)
+    dq = gamma * _rows(prep.P, need, dv_ext)
+    du = 2.0 * gamma * _rows(prep.PR, need, dv_ext)
+    du += 2.0 * gamma**2 * _rows(prep.P, need, v_ext[:, None] * dv_ext)
+    du = est.cov_scale[need, None] * (du - 2.0 * values.q[need, None] * dq)
     d = prep.per_state(pi**2 * u)
-    dd = ((pi**2)[:, None] * du).reshape(s, prep.n_actions, plus.size).sum(axis=1)
+    weigh = sp.csr_array(
+        (pi[need] ** 2, (prep.state_of_row[need], np.arange(need.size))), shape=(s, need.size)
+    )
+    dd = np.asarray(weigh @ du)
     dd[state, cols] += 2.0 * (pi[plus] * u[plus] - pi[minus] * u[minus])
+    at = np.searchsorted(need, rows)  # positions of ``rows`` in ``need``
     # z_j = ΔP_σj W, (m, S): the sparse rows' difference times W, plus the rank-one part.
     z = _rows(prep.P, plus, w_ext) - _rows(prep.P, minus, w_ext)
     g_rows = gamma * _rows(prep.P, rows, w_ext)  # G[rows], (k, S)
@@ -158,8 +163,8 @@ def full_sensitivity(
     dpi[rows[:, None] == plus[None, :]] = 1.0
     dpi[rows[:, None] == minus[None, :]] = -1.0
     p_rows, u_rows = pi[rows][:, None], u[rows][:, None]
-    dvar_q = du[rows] * (1.0 + 2.0 * p_rows * g_own[:, None])
+    dvar_q = du[at] * (1.0 + 2.0 * p_rows * g_own[:, None])
     dvar_q += 2.0 * u_rows * (dpi * g_own[:, None] + p_rows * gamma * g_sigma * z[:, row_state].T)
     dvar_q += 2.0 * gamma * g_sigma * (g_rows @ (z * d[None, :]).T)
     dvar_q += (g_rows**2) @ dd
-    return np.asarray(dq[rows]), np.asarray(dvar_q)
+    return np.asarray(dq[at]), np.asarray(dvar_q)
