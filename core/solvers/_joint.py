@@ -65,7 +65,7 @@ TIE_RTOL = 1e-11
 # evaluations, without returning to an earlier policy, is oscillating (see _policy_iteration).
 # At ξ = 0 policy iteration improves it at every step; the converging runs measured need
 # far fewer evaluations than that in all: at most 2 per start on Table 1 (ξ = −5 … 5, both
-# methods), 7 on the 10⁵-cell grid of bench/large.py at ξ = 0.
+# methods), 6 on the 10⁵-cell grid of bench/large.py at ξ = 0.
 _STALL_POLICIES = 10
 
 # Harmonic steps between two root-finding attempts of the fast schedule.
