@@ -428,9 +428,12 @@ def _newton(
         new_support = support & (pi > 0.0)
         best = np.where(driver.allowed, qu, -np.inf).max(axis=1, keepdims=True)
         slack = tol + TIE_RTOL * np.maximum(1.0, np.abs(best))
-        # Actions outside the support that beat the supported ones join it.
-        used_min = np.where(new_support, qu, np.inf).min(axis=1, keepdims=True)
-        new_support |= driver.allowed & (qu > used_min + slack)
+        # Actions outside the support that beat the best supported one join it. (Beating the
+        # worst one re-admitted actions the Newton step had just driven to 0: on the plant
+        # grid the full-matrix solve took 172 evaluations that way, 87 this way; on 48 small
+        # grid problems 1612 and 1470.)
+        used_best = np.where(new_support, qu, -np.inf).max(axis=1, keepdims=True)
+        new_support |= driver.allowed & (qu > used_best + slack)
         empty = ~new_support.any(axis=1)
         if np.any(empty):
             idx = greedy(qu, driver.allowed)
