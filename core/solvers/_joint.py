@@ -82,7 +82,7 @@ _SUPPORT_ATTEMPTS = 6
 # free probabilities has condition number 83 and 8 negative diagonal entries. There df-sane
 # did not get below 1e-2 in 400 evaluations (also when preconditioned by the signed
 # diagonal), MINPACK's hybrid method (finite-difference Jacobian) needed 429 evaluations for
-# the whole solve, and Newton's method with the exact Jacobian 65 (DUIPI) and 172 (full
+# the whole solve, and Newton's method with the exact Jacobian 65 (DUIPI) and 87 (full
 # matrix, which had not converged in 1000 evaluations before).
 
 # Newton steps per support (each one evaluation plus backtracking) and halvings of a step.
