@@ -33,7 +33,10 @@ evaluations never sees those short horizons, so the deterministic and fast sched
 it twice, from the tie start and from the greedy policy of the first backup (Q = r̄,
 σQ² = the one-step variance), and keep the fixed point with the larger start value
 ``d0ᵀ Σ_a π Q_u``: a rule that is stated, not an accident of the path, and that reproduces
-Table 1. If no start reaches a fixed point, the cycle of the tie start seeds the mixing.
+Table 1. Both starts are kept for ξ > 0 too: there the fixed points differ as well (with
+the first start only, the returned policy changed in 64 of 308 solves: small grid problems
+and Table 1 at ξ ∈ [0.5, 4], both methods and policy kinds). At ξ = 0 one start suffices.
+If no start reaches a fixed point, the cycle of the tie start seeds the mixing.
 
 Residual of an iteration (reported, compared with ``tol``): the fixed-point violation
 ``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions, plus the linear
