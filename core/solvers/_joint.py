@@ -519,7 +519,6 @@ def _solve_indifference(
             raise _Stop(pi, values, qu)
         return f
 
-    x = x0
     rows_free = free_s * n_actions + free_a
     rows_last = free_s * n_actions + last[free_s]
 
@@ -544,6 +543,7 @@ def _solve_indifference(
         dqu = dq - driver.xi * dsigma
         return np.asarray(dqu[: rows_last.size] - dqu[rows_last.size :])
 
+    x = x0
     if x0.size:
         try:
             x = _newton_steps(fun, jacobian, boundary, x0)
