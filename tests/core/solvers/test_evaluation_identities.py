@@ -79,10 +79,14 @@ def _dense_duipi(mdp: DenseMDP, pi: np.ndarray, gamma: float, sweeps: int) -> tu
     return q, var_q, v[:-1], var_v[:-1]
 
 
+@pytest.mark.parametrize("iterative", [False, True])
 @pytest.mark.parametrize(("seed", "alpha"), CASES)
 def test_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
-    seed: int, alpha: float
+    seed: int, alpha: float, iterative: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    if iterative:  # the warm-started iteration used from ITERATIVE_MIN_STATES states on
+        monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+        monkeypatch.setattr(evaluation_module, "ITERATIVE_MIN_STATES", 0)
     mdp = _mdp(seed, alpha, n_states=4, n_actions=3)
     pi = _policy(seed, 4, 3)
     q, var_q, v, var_v = _dense_duipi(mdp, pi, 0.85, sweeps=400)
@@ -93,6 +97,7 @@ def test_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
     np.testing.assert_allclose(result.sigma_v**2, var_v, atol=TOL, rtol=0)
     d0 = np.full(4, 0.25)
     assert result.start_sigma**2 == pytest.approx(d0**2 @ var_v, abs=TOL)
+    assert result.residual <= 1e-10
 
 
 def test_diagonal_sigma_is_smaller_than_full_where_pairs_share_successors() -> None:
@@ -144,23 +149,6 @@ def test_the_sparse_lu_inverse_gives_dense_m_u_mt(
     np.testing.assert_allclose(result.sigma_v**2, np.diag(cov_v), atol=TOL, rtol=0)
     d0 = np.full(5, 0.2)
     assert result.start_sigma**2 == pytest.approx(d0 @ cov_v @ d0, abs=TOL)
-
-
-@pytest.mark.parametrize(("seed", "alpha"), CASES)
-def test_the_iterated_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
-    seed: int, alpha: float, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
-    monkeypatch.setattr(evaluation_module, "ITERATIVE_MIN_STATES", 0)
-    mdp = _mdp(seed, alpha, n_states=4, n_actions=3)
-    pi = _policy(seed, 4, 3)
-    q, var_q, v, var_v = _dense_duipi(mdp, pi, 0.85, sweeps=400)
-    result = evaluate(mdp.estimate, pi, gamma=0.85, method="diagonal")
-    np.testing.assert_allclose(result.q.ravel(), q, atol=TOL, rtol=0)
-    np.testing.assert_allclose(result.sigma_q.ravel() ** 2, var_q, atol=TOL, rtol=0)
-    np.testing.assert_allclose(result.v, v, atol=TOL, rtol=0)
-    np.testing.assert_allclose(result.sigma_v**2, var_v, atol=TOL, rtol=0)
-    assert result.residual <= 1e-10
 
 
 @pytest.mark.parametrize("method", ["diagonal", "full"])
