@@ -194,9 +194,10 @@ class UncertaintyAgent:
     ``max_iter`` caps the solver's outer iterations (None: the solver's default). The benches
     cap DUIPI-QM's sweeps: started from Q = σQ = 0 at every step (the solver has no warm
     start), it often enters a limit cycle in which the greedy action flips every sweep and
-    the sweep residual never falls (seen on RiverSwim from step ~10 on), so an uncapped solve
-    runs to the solver's default budget (seconds per step). The capped solve's greedy
-    action is used; such solves are counted as unconverged.
+    the sweep residual never falls (seen on RiverSwim from step ~10 on). The solver stops
+    cycles of period ≤ 8 as oscillating (with the cycle's best policy); longer or drifting
+    ones would run to the solver's default budget (seconds per step), hence the cap. A
+    capped or oscillating solve's greedy action is used; such solves count as unconverged.
     """
 
     def __init__(

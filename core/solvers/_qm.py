@@ -13,10 +13,23 @@ a heuristic, so divergence is detected rather than trusted: a run stops as diver
 ``(max |r| + max σ_one-step) / (1 − γ)``, which no convergent run approaches.
 
 Residual of a sweep: ``max(‖Q' − Q‖∞, ‖σQ' − σQ‖∞)`` (value-iteration style).
+
+Limit cycles: the iteration can also settle on a periodic orbit in which the greedy action
+flips every sweep and the residual repeats instead of falling (the online RiverSwim loop
+entered one from its ~10th step on, and ran every such solve to its sweep cap). A run
+stops as oscillating once the greedy actions have repeated with a period
+``2 ≤ p ≤ CYCLE_MAX_PERIOD`` over the last ``3p`` sweeps and the smallest residual of the
+last ``p`` sweeps is within ``CYCLE_PROGRESS`` (relative) of the smallest of the ``p``
+before; the iterates of the cycle are returned, and :func:`~core.solvers.solve` keeps the
+cycle's policy with the best start value under the exact evaluation. (A converging run
+whose greedy action flips between ties falls by far more than ``CYCLE_PROGRESS`` per
+period, a diverging one grows by far more; period 1 with a constant residual is a drift,
+which the divergence bound catches.)
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,9 +40,11 @@ from core.solvers._joint import greedy
 from core.solvers._prepared import Prepared
 from core.solvers._status import Status
 
-__all__ = ["DIVERGENCE_FACTOR", "QMOutcome", "run_qm"]
+__all__ = ["CYCLE_MAX_PERIOD", "CYCLE_PROGRESS", "DIVERGENCE_FACTOR", "QMOutcome", "run_qm"]
 
 DIVERGENCE_FACTOR = 1e6
+CYCLE_MAX_PERIOD = 8
+CYCLE_PROGRESS = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +57,8 @@ class QMOutcome:
         action: Shape ``(S,)``; the greedy action per state.
         status: Outcome code.
         residuals: Residual of every sweep.
+        cycle: For a limit cycle, the ``(q, var_q, action)`` of each sweep of one period
+            (the first entry is the returned iterate); empty otherwise.
     """
 
     q: NDArray[np.float64]
@@ -49,6 +66,7 @@ class QMOutcome:
     action: NDArray[np.int64]
     status: Status
     residuals: list[float]
+    cycle: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]]
 
 
 def _sigma_update(
@@ -102,9 +120,20 @@ def run_qm(
     status = Status.MAX_ITERATIONS
     base = np.arange(n_states) * n_actions
     action = greedy(np.zeros(allowed.shape), allowed)
+    recent: deque[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]]
+    recent = deque(maxlen=CYCLE_MAX_PERIOD)
+    keys: deque[bytes] = deque(maxlen=3 * CYCLE_MAX_PERIOD)
     for sweep in range(1, max_iter + 1):
         qu = (q - xi * np.sqrt(var_q)).reshape(n_states, n_actions)
         action = greedy(qu, allowed)
+        recent.append((q, var_q, action))
+        keys.append(action.tobytes())
+        # Every CYCLE_MAX_PERIOD sweeps: the test costs about a tenth of a sweep on small
+        # problems, and a cycle found up to that many sweeps late costs only those sweeps.
+        period = _cycle_period(keys, residuals) if sweep % CYCLE_MAX_PERIOD == 0 else 0
+        if period:
+            cycle = list(recent)[-period:]
+            return QMOutcome(*cycle[0][:2], cycle[0][2], Status.OSCILLATING, residuals, cycle)
         rows = base + action
         v = qu.ravel()[rows]
         q_new = est.r_mean + gamma * prep.P.matvec(prep.extend(v))
@@ -126,4 +155,26 @@ def run_qm(
             qu = (q - xi * np.sqrt(var_q)).reshape(n_states, n_actions)
             action = greedy(qu, allowed)
             break
-    return QMOutcome(q, var_q, action, status, residuals)
+    return QMOutcome(q, var_q, action, status, residuals, [])
+
+
+def _cycle_period(keys: deque[bytes], residuals: list[float]) -> int:
+    """The period of a limit cycle the iteration is on (module docstring), or 0.
+
+    ``keys[k]`` is the greedy action vector (as bytes) before sweep
+    ``len(residuals) − len(keys) + k + 1``; ``residuals`` holds the sweeps done so far.
+    """
+    for period in range(2, CYCLE_MAX_PERIOD + 1):
+        if len(keys) < 3 * period or len(residuals) < 2 * period:
+            break
+        # Cheap test first: on most sweeps the action vector differs from p sweeps ago.
+        if keys[-1] != keys[-1 - period]:
+            continue
+        window = list(keys)[-3 * period :]
+        if window[: 2 * period] != window[period:] or len(set(window)) == 1:
+            continue
+        last = min(residuals[-period:])
+        before = min(residuals[-2 * period : -period])
+        if abs(last - before) <= CYCLE_PROGRESS * before:
+            return period
+    return 0

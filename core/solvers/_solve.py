@@ -161,7 +161,8 @@ def solve(
     uncertainty: ``method="full"`` propagates the full covariance (Algorithm 1, in the closed
     form of appendix eqs. 41–42), ``"diagonal"`` only its diagonal (DUIPI, Algorithm 2 with
     eq. 30), ``"diagonal-qm"`` backs up Q_u itself (DUIPI-QM, section 7.2; deterministic by
-    construction, ``policy`` is ignored and reported as ``"deterministic"``).
+    construction, ``policy`` is ignored and reported as ``"deterministic"``; a limit cycle of
+    its greedy policy stops it as oscillating with the cycle's best policy).
 
     ``policy="deterministic"`` runs uncertainty-aware policy iteration (eq. 16); a return to
     an earlier policy (section 4), or 10 evaluations without a better start value, stops it
@@ -331,13 +332,29 @@ def _solve_qm(
     budget = check_max_iter(max_iter, _DEFAULT_MAX_SWEEPS)
     outcome = run_qm(prep, mask, xi=xi, gamma=gamma, tol=tol, max_iter=budget, callback=callback)
     shape = mask.shape
-    pi = np.zeros(shape)
-    pi[np.arange(shape[0]), outcome.action] = 1.0
-    q = outcome.q.reshape(shape)
-    sigma_q = np.sqrt(outcome.var_q).reshape(shape)
     rows = np.arange(shape[0])
-    v = (q - xi * sigma_q)[rows, outcome.action]
-    values = _values(prep, pi.ravel(), gamma, report, d0, _INNER_TOL_FRACTION * tol)
+    inner_tol = _INNER_TOL_FRACTION * tol
+
+    # The returned iterate; on a limit cycle, the cycle's iterate whose greedy policy has the
+    # best start value d0ᵀ Σ_a π Q_u under the exact evaluation (the rule of the joint
+    # iteration's oscillations; the first one on ties).
+    def scored(
+        entry: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]],
+    ) -> tuple[float, Values]:
+        one_hot = np.zeros(shape)
+        one_hot[rows, entry[2]] = 1.0
+        values = _values(prep, one_hot.ravel(), gamma, report, d0, inner_tol)
+        qu = (values.q - xi * np.sqrt(values.var_q)).reshape(shape)
+        return float(d0 @ qu[rows, entry[2]]), values
+
+    candidates = outcome.cycle or [(outcome.q, outcome.var_q, outcome.action)]
+    ranked = [(*scored(entry), entry) for entry in candidates]
+    _, values, (q_flat, var_flat, action) = max(ranked, key=lambda item: item[0])
+    pi = np.zeros(shape)
+    pi[rows, action] = 1.0
+    q = q_flat.reshape(shape)
+    sigma_q = np.sqrt(var_flat).reshape(shape)
+    v = (q - xi * sigma_q)[rows, action]
     guarantee = _evaluation(prep, values, report, d0)
     return _result(
         prep,
@@ -345,7 +362,7 @@ def _solve_qm(
         sigma_q,
         pi,
         v,
-        sigma_q[rows, outcome.action],
+        sigma_q[rows, action],
         xi,
         gamma,
         "diagonal-qm",

@@ -25,8 +25,8 @@ STATUS_MESSAGES: dict[Status, str] = {
     Status.MAX_ITERATIONS: "Maximum number of iterations has been exceeded.",
     Status.DIVERGED: "Diverged: Q and σQ grew without bound (DUIPI-QM needs |ξ| + γ < 1).",
     Status.OSCILLATING: (
-        "Oscillating: the deterministic policy iteration returned to an earlier policy or "
-        "stopped improving; the best policy found is returned."
+        "Oscillating: the policy kept returning to earlier ones (policy iteration or a "
+        "DUIPI-QM limit cycle) or stopped improving; the best policy found is returned."
     ),
 }
 

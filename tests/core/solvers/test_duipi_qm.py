@@ -79,3 +79,40 @@ def test_qm_at_xi_zero_is_value_iteration() -> None:
     np.testing.assert_array_equal(qm.policy, plain.policy)
     np.testing.assert_allclose(qm.q, plain.q, atol=1e-9)
     np.testing.assert_allclose(qm.sigma_q, plain.sigma_q, atol=1e-9)
+
+
+def _riverswim_estimate(steps: int, seed: int):
+    """An estimate from ``steps`` uniformly random RiverSwim actions."""
+    from core import TransitionCounts
+    from core.estimators import DirichletTransitions, NormalRewards, fit
+    from core.simulators import RiverSwim
+
+    sim, rng = RiverSwim(), np.random.default_rng(seed)
+    state = sim.reset(rng)
+    rows = []
+    for _ in range(steps):
+        action = int(rng.integers(2))
+        nxt, reward, terminated = sim.step(state, action, rng)
+        rows.append((state, action, nxt, reward, terminated))
+        state = nxt
+    s, a, n, r, t = (np.array(col) for col in zip(*rows, strict=True))
+    counts = TransitionCounts.from_transitions(s, a, n, r, t, n_states=6, n_actions=2)
+    return fit(counts, DirichletTransitions(0.3), NormalRewards(0.1, 0.0, 1e4))
+
+
+def test_a_limit_cycle_of_the_greedy_policy_stops_the_run_as_oscillating() -> None:
+    # On these data the modified backup settles on a period-4 orbit: without the detection
+    # the run went to its cap of 500 sweeps with the residuals 415.57, 228.78, 122.81, 63.98
+    # repeating.
+    est = _riverswim_estimate(20, seed=2)
+    result = solve(est, xi=-0.049, gamma=0.95, method="diagonal-qm", tol=0.2, max_iter=500)
+    assert result.status == Status.OSCILLATING
+    assert result.message.startswith("Oscillating")
+    assert result.nit < 200  # detected (102 sweeps), not run to the cap
+    tail = result.residuals[-8:]
+    np.testing.assert_allclose(tail[4:], tail[:4], rtol=2e-3)
+    assert np.min(result.residuals) > 0.2  # never converged
+    # The guarantee is the exact evaluation of the returned deterministic policy.
+    exact = evaluate(est, result.policy, gamma=0.95)
+    np.testing.assert_allclose(result.evaluation.q, exact.q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(result.evaluation.sigma_q, exact.sigma_q, atol=1e-9, rtol=0)
