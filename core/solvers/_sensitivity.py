@@ -21,6 +21,10 @@ from core.solvers._prepared import Operator, Prepared
 
 __all__ = ["diagonal_sensitivity", "full_sensitivity"]
 
+# Largest row block of G = γ P W formed at once by full_sensitivity (at 8000 states and
+# thousands of mixed states G[rows] alone would take several hundred MB).
+_BLOCK_BYTES = 64 * 2**20
+
 
 def _mean_directions(
     prep: Prepared, values: Values, plus: NDArray[np.int64], minus: NDArray[np.int64]
@@ -155,16 +159,22 @@ def full_sensitivity(
     at = np.searchsorted(need, rows)  # positions of ``rows`` in ``need``
     # z_j = ΔP_σj W, (m, S): the sparse rows' difference times W, plus the rank-one part.
     z = _rows(prep.P, plus, w_ext) - _rows(prep.P, minus, w_ext)
-    g_rows = gamma * _rows(prep.P, rows, w_ext)  # G[rows], (k, S)
-    row_state = prep.state_of_row[rows]
-    g_own = g_rows[np.arange(rows.size), row_state]
-    g_sigma = g_rows[:, state]  # G[rows, σ_j], (k, m)
-    dpi = np.zeros((rows.size, plus.size))
-    dpi[rows[:, None] == plus[None, :]] = 1.0
-    dpi[rows[:, None] == minus[None, :]] = -1.0
-    p_rows, u_rows = pi[rows][:, None], u[rows][:, None]
-    dvar_q = du[at] * (1.0 + 2.0 * p_rows * g_own[:, None])
-    dvar_q += 2.0 * u_rows * (dpi * g_own[:, None] + p_rows * gamma * g_sigma * z[:, row_state].T)
-    dvar_q += 2.0 * gamma * g_sigma * (g_rows @ (z * d[None, :]).T)
-    dvar_q += (g_rows**2) @ dd
+    zd_t = (z * d[None, :]).T
+    dvar_q = np.empty((rows.size, plus.size))
+    # Rows of G in blocks of at most _BLOCK_BYTES (G[rows] alone is len(rows) × S).
+    step = max(1, _BLOCK_BYTES // (8 * max(s, plus.size, 1)))
+    for lo in range(0, rows.size, step):
+        block = rows[lo : lo + step]
+        g_rows = gamma * _rows(prep.P, block, w_ext)  # G[block], (k, S)
+        row_state = prep.state_of_row[block]
+        g_own = g_rows[np.arange(block.size), row_state][:, None]
+        g_sigma = g_rows[:, state]  # G[block, σ_j], (k, m)
+        dpi = (block[:, None] == plus[None, :]).astype(np.float64)
+        dpi -= block[:, None] == minus[None, :]
+        p_rows, u_rows = pi[block][:, None], u[block][:, None]
+        out = du[at[lo : lo + step]] * (1.0 + 2.0 * p_rows * g_own)
+        out += 2.0 * u_rows * (dpi * g_own + p_rows * gamma * g_sigma * z[:, row_state].T)
+        out += 2.0 * gamma * g_sigma * (g_rows @ zd_t)
+        out += (g_rows**2) @ dd
+        dvar_q[lo : lo + step] = out
     return np.asarray(dq[at]), np.asarray(dvar_q)

@@ -186,3 +186,22 @@ def test_sensitivities_equal_central_differences_of_the_evaluation(
         central_var = (up.var_q - down.var_q)[rows] / (2 * h)
         np.testing.assert_allclose(dq[:, j], central_q, atol=1e-7, rtol=0)
         np.testing.assert_allclose(dvar_q[:, j], central_var, atol=1e-7, rtol=0)
+
+
+def test_row_blocks_of_g_give_the_unblocked_full_sensitivity(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from core.solvers import _sensitivity
+    from core.solvers._prepared import prepare
+
+    mdp = _mdp(2, 0.7, n_states=5, n_actions=3)
+    prep = prepare(mdp.estimate)
+    pi = _policy(2, 5, 3).ravel()
+    values = evaluation_module.full_values(prep, pi, 0.9, tol=1e-13)
+    plus, minus = np.array([1, 6, 14]), np.array([2, 7, 12])
+    rows = np.arange(15)
+    whole = _sensitivity.full_sensitivity(prep, pi, 0.9, values, plus, minus, rows)
+    monkeypatch.setattr(_sensitivity, "_BLOCK_BYTES", 8)  # one row of G per block
+    blocked = _sensitivity.full_sensitivity(prep, pi, 0.9, values, plus, minus, rows)
+    for a, b in zip(whole, blocked, strict=True):
+        np.testing.assert_allclose(b, a, atol=1e-13, rtol=0)
