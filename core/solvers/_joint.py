@@ -76,7 +76,8 @@ _HARMONIC_BLOCK = 40
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
 # Root finding on the indifference equations: Newton's method with the exact Jacobian
-# (from ``core.solvers._sensitivity``; one Jacobian costs about one evaluation). The
+# (from ``core.solvers._sensitivity``; one Jacobian costs one to two evaluations, so full
+# steps update it by Broyden's formula instead, see _newton_steps). The
 # derivative-free spectral residual method (scipy's df-sane) used before needs fewer
 # evaluations where it works (on 4-D grid MDPs with 131 and 320 mixed states 55 and 42,
 # against 144 and 173 for Newton–Krylov, 240 for Broyden's method), but it assumes a Jacobian
