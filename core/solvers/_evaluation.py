@@ -34,7 +34,9 @@ __all__ = [
     "FULL_EVALUATION_MAX_STATES",
     "ITERATIVE_MIN_STATES",
     "Values",
+    "diagonal_pair_variance",
     "diagonal_values",
+    "full_pair_variance",
     "full_values",
     "solve_columns",
 ]
@@ -92,14 +94,39 @@ def _backup(
     return q, v_ext, residual
 
 
-def _second_moment(
-    prep: Prepared, q: NDArray[np.float64], v_ext: NDArray[np.float64], gamma: float
-) -> NDArray[np.float64]:
-    """``Σ_k p_k d_k²`` per row, with ``d = R + γV`` (``Σ_k p_k d_k`` is ``q``)."""
+def _second_moment(prep: Prepared, v_ext: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """``Σ_k p_k d_k²`` per row, with ``d = R + γV``."""
     est = prep.estimate
     return np.asarray(
         est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
     )
+
+
+def full_pair_variance(
+    prep: Prepared, q: NDArray[np.float64], v_ext: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64]:
+    """U of the full method per row: ``c·(Σp d² − q²) + Σp² σR²``, ``d = R + γV``, ``q = Σp d``.
+
+    The Dirichlet part ``c·(Σp d² − (Σp d)²)`` is ≥ 0 exactly; rounding can make it a few
+    ulps negative, which would poison the square roots downstream, hence the clip at 0.
+    """
+    est = prep.estimate
+    spread = est.cov_scale * (_second_moment(prep, v_ext, gamma) - q**2)
+    return np.asarray(np.maximum(spread, 0.0) + est.p2_var_r)
+
+
+def diagonal_pair_variance(
+    prep: Prepared, v_ext: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64]:
+    """U of DUIPI per row: ``c·(Σp d² − Σp² d²) + Σp² σR²`` with ``d = R + γV`` (eq. 27).
+
+    ``Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0``; the rounding is clipped as in
+    :func:`full_pair_variance`.
+    """
+    est = prep.estimate
+    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
+    spread = est.cov_scale * (_second_moment(prep, v_ext, gamma) - p2d2)
+    return np.asarray(np.maximum(spread, 0.0) + est.p2_var_r)
 
 
 def full_values(
@@ -126,10 +153,7 @@ def full_values(
     w = _policy_inverse(prep, pi, gamma)
     v = w @ r_pi
     q, v_ext, residual = _backup(prep, pi, v, gamma)
-    # The Dirichlet variance c·(Σp d² − (Σp d)²) is ≥ 0 exactly; rounding can make it a
-    # few ulps negative, which would poison the square roots downstream.
-    u = np.maximum(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - q**2), 0.0)
-    u = u + est.p2_var_r
+    u = full_pair_variance(prep, q, v_ext, gamma)
     d = prep.per_state(pi**2 * u)
     var_q = u * (1.0 + 2.0 * pi * _own_g(prep, w, gamma)) + _g2_times(prep, w, gamma, d)
     var_v = (w**2) @ d
@@ -361,15 +385,6 @@ def _iterate(
             return x
 
 
-def _duipi_spread(
-    prep: Prepared, q: NDArray[np.float64], v_ext: NDArray[np.float64], gamma: float
-) -> NDArray[np.float64]:
-    """``c · (Σp d² − Σp² d²)`` per row with ``d = R + γV``: DUIPI's transition variance."""
-    est = prep.estimate
-    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
-    return np.asarray(est.cov_scale * (_second_moment(prep, q, v_ext, gamma) - p2d2))
-
-
 def diagonal_values(
     prep: Prepared,
     pi: NDArray[np.float64],
@@ -391,8 +406,7 @@ def diagonal_values(
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     if not need_sigma:
         return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
-    # Σp d² − Σp² d² = Σ p(1 − p) d² ≥ 0; clip the rounding as in the full evaluation.
-    u = np.maximum(_duipi_spread(prep, q, v_ext, gamma), 0.0) + est.p2_var_r
+    u = diagonal_pair_variance(prep, v_ext, gamma)
     var_v = _solve_policy_system(
         prep,
         prep.P2,

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from core.solvers._evaluation import diagonal_pair_variance
 from core.solvers._joint import greedy
 from core.solvers._prepared import Prepared
 from core.solvers._status import Status
@@ -70,18 +71,10 @@ class QMOutcome:
 
 
 def _sigma_update(
-    prep: Prepared,
-    q_new: NDArray[np.float64],
-    v: NDArray[np.float64],
-    var_v: NDArray[np.float64],
-    gamma: float,
+    prep: Prepared, v: NDArray[np.float64], var_v: NDArray[np.float64], gamma: float
 ) -> NDArray[np.float64]:
     """Eq. 27 with ``d = R + γV``: ``c(Σpd² − Σp²d²) + Σp²σR² + γ² Σp² σV²``."""
-    est = prep.estimate
-    v_ext = prep.extend(v)
-    second = est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
-    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
-    u = np.maximum(est.cov_scale * (second - p2d2), 0.0) + est.p2_var_r
+    u = diagonal_pair_variance(prep, prep.extend(v), gamma)
     return np.asarray(u + gamma**2 * prep.P2.matvec(prep.extend(var_v)))
 
 
@@ -113,7 +106,7 @@ def run_qm(
     n_states, n_actions = allowed.shape
     q = np.zeros(est.n_pairs)
     var_q = np.zeros(est.n_pairs)
-    one_step = np.maximum(est.cov_scale * (est.r2_mean - est.p2r2), 0.0) + est.p2_var_r
+    one_step = diagonal_pair_variance(prep, np.zeros(n_states + 1), gamma)
     scale = np.max(np.abs(est.r_mean), initial=0.0) + np.sqrt(np.max(one_step, initial=0.0))
     bound = DIVERGENCE_FACTOR * max(float(scale) / (1.0 - gamma), 1.0)
     residuals: list[float] = []
@@ -137,7 +130,7 @@ def run_qm(
         rows = base + action
         v = qu.ravel()[rows]
         q_new = est.r_mean + gamma * prep.P.matvec(prep.extend(v))
-        var_new = _sigma_update(prep, q_new, v, var_q[rows], gamma)
+        var_new = _sigma_update(prep, v, var_q[rows], gamma)
         residual = float(
             max(np.max(np.abs(q_new - q)), np.max(np.abs(np.sqrt(var_new) - np.sqrt(var_q))))
         )

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from core.solvers._evaluation import Values, _policy_inverse, solve_columns
+from core.solvers._evaluation import Values, _policy_inverse, full_pair_variance, solve_columns
 from core.solvers._prepared import Operator, Prepared
 
 __all__ = ["diagonal_sensitivity", "full_sensitivity"]
@@ -141,8 +141,7 @@ def full_sensitivity(
     w_ext = _extend_rows(w)
     dv_ext = _extend_rows(w[:, state] * dq_move)
     v_ext = prep.extend(values.v)
-    second = est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
-    u = np.maximum(est.cov_scale * (second - values.q**2), 0.0) + est.p2_var_r
+    u = full_pair_variance(prep, values.q, v_ext, gamma)
     # δU and δQ only where they are used: at ``rows`` and where π > 0 (δD weighs δU by π²),
     # (k, m) arrays instead of (n, m).
     need = np.union1d(np.flatnonzero(pi > 0.0), rows)

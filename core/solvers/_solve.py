@@ -15,7 +15,9 @@ from core.estimate import Estimate
 from core.solvers._evaluation import (
     FULL_EVALUATION_MAX_STATES,
     Values,
+    diagonal_pair_variance,
     diagonal_values,
+    full_pair_variance,
     full_values,
 )
 from core.solvers._joint import run_joint
@@ -303,12 +305,9 @@ def _first_qu(
     if method == "full":
         v_ext = prep.extend(est.r_mean.reshape(prep.n_states, prep.n_actions)[:, 0].copy())
         mean = est.r_mean + gamma * prep.P.matvec(v_ext)
-        second = est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext)
-        second = second + gamma**2 * prep.P.matvec(v_ext**2)
-        u = est.cov_scale * (second - mean**2)
+        u = full_pair_variance(prep, mean, v_ext, gamma)
     else:
-        u = est.cov_scale * (est.r2_mean - est.p2r2)
-    u = np.maximum(u, 0.0) + est.p2_var_r
+        u = diagonal_pair_variance(prep, np.zeros(prep.n_states + 1), gamma)
     return np.asarray((est.r_mean - xi * np.sqrt(u)).reshape(prep.n_states, prep.n_actions))
 
 
