@@ -150,15 +150,10 @@ class Prepared:
         s = self.n_states
         used = np.flatnonzero(weight)
         pi_mat = sp.csr_array(
-            (weight[used], (self.state_of_row[used], used)), shape=(s, self.n_pairs)
+            (weight[used], (self.state_of_row[used], used)), shape=(s, self.state_of_row.size)
         )
         sparse = sp.csr_array((pi_mat @ op.sparse)[:, :s])
         return sparse, self.per_state(weight * op.row_weight), op.col_support[:s].copy()
-
-    @property
-    def n_pairs(self) -> int:
-        """Number of rows ``S*A``."""
-        return self.n_states * self.n_actions
 
 
 def _operator(op: SparseRankOne) -> Operator:
