@@ -38,6 +38,7 @@ __all__ = [
     "diagonal_values",
     "full_pair_variance",
     "full_values",
+    "policy_inverse",
     "solve_columns",
 ]
 
@@ -150,7 +151,7 @@ def full_values(
         v = _solve_policy_system(prep, prep.P, pi, gamma, r_pi, name="value", tol=tol)
         q, _, residual = _backup(prep, pi, v, gamma)
         return Values(q, np.zeros_like(q), v, np.zeros(s), 0.0, residual)
-    w = _policy_inverse(prep, pi, gamma)
+    w = policy_inverse(prep, pi, gamma)
     v = w @ r_pi
     q, v_ext, residual = _backup(prep, pi, v, gamma)
     u = full_pair_variance(prep, q, v_ext, gamma)
@@ -161,8 +162,8 @@ def full_values(
     return Values(q, np.maximum(var_q, 0.0), v, var_v, start_var, residual)
 
 
-def _policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
-    """``W = (I − γ Π P)⁻¹`` as a dense ``(S, S)`` array.
+def policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """``W = (I − γ Π P)⁻¹`` as a dense ``(S, S)`` array, reused for the same π and γ.
 
     Where the sparse LU of the policy matrix's sparse part (SuperLU, COLAMD order) stores at
     most ``_SPARSE_INVERSE_MAX_FILL · S²`` entries in L + U (state-local data with few
@@ -171,15 +172,33 @@ def _policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> ND
     dense inverse. Measured on two 1296-state plant grids: with a fill of 4·10³ entries
     0.08 s against 0.08–0.48 s for ``scipy.linalg.inv`` on the loaded machine (the same
     ``W`` to 4·10⁻¹⁶); with a fill of 2.2·10⁵ (0.13 S²) 0.29 s against 0.11 s, so that one
-    stays dense, after a 0.014 s factorisation spent to find out.
+    stays dense, after a 0.014 s factorisation spent to find out once per solve
+    (``prep.inverse.dense``).
     """
+    cache = prep.inverse
+    fresh = cache.pi is not None and cache.gamma == gamma and np.array_equal(cache.pi, pi)
+    if fresh and cache.w is not None:
+        return cache.w
+    cache.w = cache.pi = None  # freed before the next W is allocated
+    w = _sparse_inverse(prep, pi, gamma) if not cache.dense else None
+    if w is None:
+        cache.dense = True
+        w = _dense_inverse(prep, pi, gamma)
+    cache.pi, cache.gamma, cache.w = pi.copy(), gamma, w
+    return w
+
+
+def _sparse_inverse(
+    prep: Prepared, pi: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64] | None:
+    """W from the sparse LU and Sherman–Morrison, or None if the LU fills in too much."""
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
-        return _dense_inverse(prep, pi, gamma)
+        return None
     sparse, u, c = prep.sparse_policy_matrix(prep.P, pi)
     lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - gamma * sparse))
     if lu.L.nnz + lu.U.nnz > _SPARSE_INVERSE_MAX_FILL * s * s:
-        return _dense_inverse(prep, pi, gamma)
+        return None
     w = np.asarray(lu.solve(np.eye(s)), dtype=np.float64)
     if np.any(u):
         # (A₀ − γ u cᵀ)⁻¹ = W₀ + γ (W₀u)(cᵀW₀) / (1 − γ cᵀW₀u), in place on W₀.

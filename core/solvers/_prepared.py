@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from core.estimate import Estimate, SparseRankOne
 
-__all__ = ["DENSE_SOLVE_MAX_STATES", "Prepared", "prepare"]
+__all__ = ["DENSE_SOLVE_MAX_STATES", "InverseCache", "Prepared", "prepare"]
 
 # Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (a few
 # µs at RiverSwim's size, where building scipy objects would dominate); beyond it a sparse
@@ -31,6 +31,24 @@ DENSE_SOLVE_MAX_STATES = 200
 # which avoids scipy's per-call overhead (~10 µs) that dominates tiny problems (RiverSwim
 # solved in an online loop); beyond it scipy's CSR kernel is faster.
 _BINCOUNT_MAX_NNZ = 20_000
+
+
+@dataclass(eq=False)
+class InverseCache:
+    """The last policy inverse ``W = (I − γ Π P)⁻¹`` of a solve, for the π and γ it belongs to.
+
+    Newton's method takes the derivatives of the full-matrix evaluation right after
+    evaluating the same π, and both need W: the second use is free. One W at a time, so
+    the memory budget of ``FULL_EVALUATION_MAX_STATES`` holds. ``dense`` records that a
+    sparse LU of this model's policy matrix filled in too much to beat LAPACK, so later
+    inverses skip the attempt (the fill depends on the successor structure, which every
+    policy of a solve shares up to the support of π).
+    """
+
+    pi: NDArray[np.float64] | None = None
+    gamma: float = 0.0
+    w: NDArray[np.float64] | None = None
+    dense: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +108,7 @@ class Prepared:
         warm: The last solution of each iteratively solved policy system, by name: the
             start of the next solve of that system (a cache; results depend on it only
             within the iteration's tolerance).
+        inverse: The last full-matrix policy inverse (see :class:`InverseCache`).
     """
 
     estimate: Estimate
@@ -102,6 +121,7 @@ class Prepared:
     P2R: Operator
     sparse_rows: tuple[NDArray[np.int64], sp.csr_array]
     warm: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    inverse: InverseCache = field(default_factory=lambda: InverseCache())
 
     def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""

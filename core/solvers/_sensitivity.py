@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from core.solvers._evaluation import Values, _policy_inverse, full_pair_variance, solve_columns
+from core.solvers._evaluation import Values, full_pair_variance, policy_inverse, solve_columns
 from core.solvers._prepared import Operator, Prepared
 
 __all__ = ["diagonal_sensitivity", "full_sensitivity"]
@@ -120,7 +120,8 @@ def full_sensitivity(
         δD_s = Σ_a π_sa² δU_sa + [s = σ] 2 (π U)(plus) − 2 (π U)(minus).
 
     Only the ``rows`` of G are formed (``len(rows) × S``), plus one ``W`` (``S × S``, the
-    same inverse the evaluation computed) and a few ``S × m`` products.
+    inverse the evaluation computed, reused from ``prep.inverse``) and a few ``S × m``
+    products.
 
     Args:
         prep: The prepared estimate.
@@ -137,7 +138,7 @@ def full_sensitivity(
     est = prep.estimate
     s = prep.n_states
     state, cols, dq_move = _mean_directions(prep, values, plus, minus)
-    w = _policy_inverse(prep, pi, gamma)
+    w = policy_inverse(prep, pi, gamma)
     w_ext = _extend_rows(w)
     dv_ext = _extend_rows(w[:, state] * dq_move)
     v_ext = prep.extend(values.v)

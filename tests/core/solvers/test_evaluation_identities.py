@@ -205,3 +205,25 @@ def test_row_blocks_of_g_give_the_unblocked_full_sensitivity(
     blocked = _sensitivity.full_sensitivity(prep, pi, 0.9, values, plus, minus, rows)
     for a, b in zip(whole, blocked, strict=True):
         np.testing.assert_allclose(b, a, atol=1e-13, rtol=0)
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_the_policy_inverse_is_reused_only_for_its_own_policy_and_gamma(
+    dense: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from core.solvers._prepared import prepare
+
+    if not dense:
+        monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+        monkeypatch.setattr(evaluation_module, "_SPARSE_INVERSE_MAX_FILL", 2.0)
+    mdp = _mdp(4, 0.6, n_states=5, n_actions=3)
+    prep = prepare(mdp.estimate)
+    first, second = _policy(4, 5, 3), _policy(5, 5, 3)
+    # The sequence of a Newton step: evaluate, differentiate at the same π, evaluate another.
+    for pi, gamma in [(first, 0.9), (first, 0.9), (second, 0.9), (first, 0.9), (first, 0.8)]:
+        _, _, big_pi = dense_evaluation(mdp, pi, gamma)
+        expected = np.linalg.inv(np.eye(5) - gamma * big_pi @ mdp.p[:, :5])
+        found = evaluation_module.policy_inverse(prep, pi.ravel(), gamma)
+        np.testing.assert_allclose(found, expected, atol=1e-12, rtol=0)
+    reused = evaluation_module.policy_inverse(prep, first.ravel(), 0.8)
+    assert reused is evaluation_module.policy_inverse(prep, first.ravel().copy(), 0.8)
