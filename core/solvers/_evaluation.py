@@ -28,7 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from core.solvers._prepared import DENSE_SOLVE_MAX_STATES, Operator, Prepared
+from core.solvers._prepared import DENSE_SOLVE_MAX_STATES, Factorisation, Operator, Prepared
 
 __all__ = [
     "FULL_EVALUATION_MAX_STATES",
@@ -288,7 +288,7 @@ def _solve_policy_system(
     """
     s = prep.n_states
     if s < ITERATIVE_MIN_STATES:
-        return _solve_direct(prep, op, weight, factor, rhs)
+        return _solve_direct(prep, op, weight, factor, rhs, name=name)
     sparse, u, c = prep.sparse_policy_matrix(op, weight)
     x0 = prep.warm.get(name, np.zeros(s))
     x = _iterate(sparse, u, c, factor, rhs, x0, tol=tol, sqrt_accuracy=sqrt_accuracy)
@@ -302,15 +302,18 @@ def solve_columns(
     weight: NDArray[np.float64],
     factor: float,
     rhs: NDArray[np.float64],
+    *,
+    name: str,
 ) -> NDArray[np.float64]:
     """The policy system for several right-hand sides ``(S, k)``, without warm starts.
 
-    Exact below ``ITERATIVE_MIN_STATES`` states; beyond, iterated from 0 to
+    Exact below ``ITERATIVE_MIN_STATES`` states (reusing the factorisation of the system
+    ``name`` if the last one was for the same weights); beyond, iterated from 0 to
     ``_COLUMNS_RTOL`` of the largest possible entry, ``‖rhs‖∞ / (1 − factor)`` (what the
     derivatives of the evaluation need, which only steer Newton's method).
     """
     if prep.n_states < ITERATIVE_MIN_STATES:
-        return _solve_direct(prep, op, weight, factor, rhs)
+        return _solve_direct(prep, op, weight, factor, rhs, name=name)
     sparse, u, c = prep.sparse_policy_matrix(op, weight)
     tol = _COLUMNS_RTOL * max(float(np.max(np.abs(rhs), initial=0.0)) / (1.0 - factor), 1e-300)
     return _iterate(sparse, u, c, factor, rhs, np.zeros_like(rhs), tol=tol, sqrt_accuracy=False)
@@ -322,21 +325,29 @@ def _solve_direct(
     weight: NDArray[np.float64],
     factor: float,
     rhs: NDArray[np.float64],
+    *,
+    name: str,
 ) -> NDArray[np.float64]:
     """The system of :func:`_solve_policy_system` solved exactly; ``rhs`` ``(S,)`` or ``(S, k)``.
 
     Dense LAPACK up to ``DENSE_SOLVE_MAX_STATES`` states, else sparse LU of the sparse part and
-    Sherman–Morrison for the rank-one part.
+    Sherman–Morrison for the rank-one part. The LU is kept under ``name`` in
+    ``prep.factors``: the derivatives of an evaluation solve the same two systems again.
     """
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
         return np.asarray(np.linalg.solve(a_mat, rhs))
-    sparse, u, c = prep.sparse_policy_matrix(op, weight)
-    lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
-    x = np.asarray(lu.solve(rhs), dtype=np.float64)
-    if np.any(u):
-        a0_u = np.asarray(lu.solve(u), dtype=np.float64)
+    cached = prep.factors.get(name)
+    if cached is None or cached.factor != factor or not np.array_equal(cached.weight, weight):
+        sparse, u, c = prep.sparse_policy_matrix(op, weight)
+        lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
+        a0_u = np.asarray(lu.solve(u), dtype=np.float64) if np.any(u) else None
+        cached = Factorisation(weight.copy(), factor, lu, a0_u, c)
+        prep.factors[name] = cached
+    x = np.asarray(cached.lu.solve(rhs), dtype=np.float64)
+    if cached.a0_u is not None:
+        a0_u, c = cached.a0_u, cached.c
         scale = factor * (c @ x) / (1.0 - factor * float(c @ a0_u))
         x = x + (np.outer(a0_u, scale) if x.ndim == 2 else a0_u * scale)
     return x

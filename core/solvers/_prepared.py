@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from core.estimate import Estimate, SparseRankOne
 
-__all__ = ["DENSE_SOLVE_MAX_STATES", "InverseCache", "Prepared", "prepare"]
+__all__ = ["DENSE_SOLVE_MAX_STATES", "Factorisation", "InverseCache", "Prepared", "prepare"]
 
 # Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (a few
 # µs at RiverSwim's size, where building scipy objects would dominate); beyond it a sparse
@@ -49,6 +50,22 @@ class InverseCache:
     gamma: float = 0.0
     w: NDArray[np.float64] | None = None
     dense: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Factorisation:
+    """A sparse LU of ``I − factor·sparse`` for the policy weights ``weight`` (internal).
+
+    ``a0_u`` is the LU's solution for the rank-one part's column ``u`` (None without one) and
+    ``c`` its row, for Sherman–Morrison. Kept because the derivatives of an evaluation solve
+    its two systems again for the same π.
+    """
+
+    weight: NDArray[np.float64]
+    factor: float
+    lu: spla.SuperLU
+    a0_u: NDArray[np.float64] | None
+    c: NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +126,8 @@ class Prepared:
             start of the next solve of that system (a cache; results depend on it only
             within the iteration's tolerance).
         inverse: The last full-matrix policy inverse (see :class:`InverseCache`).
+        factors: The last sparse LU of each directly solved policy system, by name (see
+            :class:`Factorisation`).
     """
 
     estimate: Estimate
@@ -122,6 +141,7 @@ class Prepared:
     sparse_rows: tuple[NDArray[np.int64], sp.csr_array]
     warm: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     inverse: InverseCache = field(default_factory=lambda: InverseCache())
+    factors: dict[str, Factorisation] = field(default_factory=dict)
 
     def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""

@@ -83,18 +83,25 @@ def diagonal_sensitivity(
     state, cols, dq_move = _mean_directions(prep, values, plus, minus)
     rhs = np.zeros((s, plus.size))
     rhs[state, cols] = dq_move
-    dv_ext = _extend_rows(solve_columns(prep, prep.P, pi, gamma, rhs))
-    dq = gamma * prep.P.matvec(dv_ext)
+    dv_ext = _extend_rows(solve_columns(prep, prep.P, pi, gamma, rhs, name="value"))
     v_ext = prep.extend(values.v)
     v_dv = v_ext[:, None] * dv_ext
-    du = 2.0 * gamma * (prep.PR.matvec(dv_ext) - prep.P2R.matvec(dv_ext))
-    du += 2.0 * gamma**2 * (prep.P.matvec(v_dv) - prep.P2.matvec(v_dv))
-    du *= est.cov_scale[:, None]
-    rhs2 = ((pi**2)[:, None] * du).reshape(s, prep.n_actions, plus.size).sum(axis=1)
+    # δU only where it is used: at ``rows`` and where π > 0 (δσV²'s right-hand side weighs
+    # it by π²), (k, m) arrays instead of (n, m).
+    need = np.union1d(np.flatnonzero(pi > 0.0), rows)
+    du = 2.0 * gamma * (_rows(prep.PR, need, dv_ext) - _rows(prep.P2R, need, dv_ext))
+    du += 2.0 * gamma**2 * (_rows(prep.P, need, v_dv) - _rows(prep.P2, need, v_dv))
+    du *= est.cov_scale[need, None]
+    weigh = sp.csr_array(
+        (pi[need] ** 2, (prep.state_of_row[need], np.arange(need.size))), shape=(s, need.size)
+    )
+    rhs2 = np.asarray(weigh @ du)
     rhs2[state, cols] += 2.0 * (pi[plus] * values.var_q[plus] - pi[minus] * values.var_q[minus])
-    dvar_v = solve_columns(prep, prep.P2, pi**2, gamma**2, rhs2)
-    dvar_q = du + gamma**2 * prep.P2.matvec(_extend_rows(dvar_v))
-    return np.asarray(dq[rows]), np.asarray(dvar_q[rows])
+    dvar_v = solve_columns(prep, prep.P2, pi**2, gamma**2, rhs2, name="variance")
+    at = np.searchsorted(need, rows)  # positions of ``rows`` in ``need``
+    dq = gamma * _rows(prep.P, rows, dv_ext)
+    dvar_q = du[at] + gamma**2 * _rows(prep.P2, rows, _extend_rows(dvar_v))
+    return np.asarray(dq), np.asarray(dvar_q)
 
 
 def full_sensitivity(

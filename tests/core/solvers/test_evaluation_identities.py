@@ -227,3 +227,26 @@ def test_the_policy_inverse_is_reused_only_for_its_own_policy_and_gamma(
         np.testing.assert_allclose(found, expected, atol=1e-12, rtol=0)
     reused = evaluation_module.policy_inverse(prep, first.ravel(), 0.8)
     assert reused is evaluation_module.policy_inverse(prep, first.ravel().copy(), 0.8)
+
+
+def test_lu_factorisations_are_reused_only_for_their_own_policy(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from core.solvers._prepared import prepare
+    from core.solvers._sensitivity import diagonal_sensitivity
+
+    monkeypatch.setattr(evaluation_module, "DENSE_SOLVE_MAX_STATES", 0)
+    mdp = _mdp(6, 0.5, n_states=5, n_actions=3)
+    first, second = _policy(6, 5, 3).ravel(), _policy(7, 5, 3).ravel()
+    plus, minus, rows = np.array([1, 6, 14]), np.array([2, 7, 12]), np.arange(15)
+    fresh = prepare(mdp.estimate)
+    values = evaluation_module.diagonal_values(fresh, first, 0.9, tol=1e-13)
+    expected = diagonal_sensitivity(fresh, first, 0.9, values, plus, minus, rows)
+    # The same derivatives after the cache has moved on to another policy (and back).
+    reused = prepare(mdp.estimate)
+    evaluation_module.diagonal_values(reused, first, 0.9, tol=1e-13)
+    evaluation_module.diagonal_values(reused, second, 0.9, tol=1e-13)
+    found = diagonal_sensitivity(reused, first, 0.9, values, plus, minus, rows)
+    for a, b in zip(expected, found, strict=True):
+        np.testing.assert_allclose(b, a, atol=1e-13, rtol=0)
+    assert np.array_equal(reused.factors["value"].weight, first)
