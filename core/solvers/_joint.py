@@ -23,7 +23,14 @@ Three schedules:
   condition of the
   harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
   adjusts the support (drops actions driven to 0 or below, adds better ones) and otherwise
-  falls back to blocks of harmonic steps, each followed by a new root-finding attempt.
+  falls back to blocks of harmonic steps, each followed by a new root-finding attempt. The
+  harmonic steps of a block read Q_u off a linear model (the exact derivatives at an
+  evaluated π, on the states where the steps move mass), re-linearised every
+  ``_MODEL_STEPS`` steps: one evaluation and one Jacobian per 10 steps instead of 10
+  evaluations. They only choose the next support guess and start; the verification is
+  always on an exact evaluation. Measured on the plant grid of bench/plant_grid.py (ξ = 1):
+  the full-matrix solve took 47 evaluations instead of 87, DUIPI 43 instead of 65; on 48
+  small grid problems 810 instead of 1470.
 
 Several fixed points (NOTES item 4: for ξ < 0 several deterministic policies can be
 self-consistent). Algorithm 1 leaves the choice to its path: its first backups see short
@@ -66,13 +73,19 @@ TIE_RTOL = 1e-11
 
 # Policy iteration that has not improved its best start value d0ᵀ Σ_a π Q_u for this many
 # evaluations, without returning to an earlier policy, is oscillating (see _policy_iteration).
-# At ξ = 0 policy iteration improves it at every step; the converging runs measured need
-# far fewer evaluations than that in all: at most 2 per start on Table 1 (ξ = −5 … 5, both
-# methods), 6 on the 10⁵-cell grid of bench/large.py at ξ = 0.
-_STALL_POLICIES = 10
+# At ξ = 0 policy iteration improves it at every step. At ξ ≠ 0, over 384 deterministic
+# solves of small grid MDPs (ξ = −1, 0.5, 1, 2, both methods) no converging run had more
+# than 2 evaluations in a row without improvement before it converged, and Table 1's runs
+# (ξ = −5 … 5) need at most 2 evaluations per start in all; on the plant grid of
+# bench/plant_grid.py the start value stops improving after 4–5 evaluations while 220
+# states flip back and forth, so every further evaluation there is wasted (with 10 instead
+# of 5 the full-matrix solve took 43 evaluations instead of 36).
+_STALL_POLICIES = 5
 
-# Harmonic steps between two root-finding attempts of the fast schedule.
+# Harmonic steps between two root-finding attempts of the fast schedule, and steps per
+# linear model of Q_u among them (each model costs one evaluation and its derivatives).
 _HARMONIC_BLOCK = 40
+_MODEL_STEPS = 10
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
 # Root finding on the indifference equations: Newton's method with the exact Jacobian
@@ -209,14 +222,23 @@ class _Driver:
         self.need_sigma = xi != 0.0
         self.residuals: list[float] = []
         self.best: tuple[float, NDArray[np.float64], Values] | None = None
+        self.last: tuple[NDArray[np.float64], tuple[Values, NDArray[np.float64], float]] | None
+        self.last = None
 
     def evaluate(self, pi: NDArray[np.float64]) -> tuple[Values, NDArray[np.float64], float]:
-        """Evaluate ``pi`` (one outer iteration); returns values, Q_u ``(S, A)``, residual."""
+        """Evaluate ``pi`` (one outer iteration); returns values, Q_u ``(S, A)``, residual.
+
+        The policy evaluated last is answered from memory, without an iteration: root
+        finding restarts from the point where its previous attempt ended.
+        """
+        if self.last is not None and np.array_equal(self.last[0], pi):
+            return self.last[1]
         if len(self.residuals) >= self.max_iter:
             raise _BudgetExhausted
         values = self.evaluator(pi.ravel(), self.need_sigma)
         qu = (values.q - self.xi * np.sqrt(values.var_q)).reshape(self.shape)
         residual = fixed_point_residual(qu, pi, self.allowed) + values.residual
+        self.last = (pi.copy(), (values, qu, residual))
         self.residuals.append(residual)
         performance = self.performance(pi, qu)
         if self.best is None or performance > self.best[0]:
@@ -399,17 +421,20 @@ def _mix(driver: _Driver, tol: float, cycle: list[NDArray[np.int64]]) -> JointOu
             if found is not None:
                 return driver.outcome(found[0], found[1], Status.CONVERGED)
             # Root finding failed on this support: harmonic steps move π toward the limit and
-            # record which actions are still chosen, which is the next support guess.
+            # record which actions are still chosen, which is the next support guess. The
+            # steps read Q_u off a linear model, re-linearised every _MODEL_STEPS steps.
             hits = np.zeros(driver.shape, dtype=bool)
-            for k in range(_HARMONIC_BLOCK):
+            for block in range(_HARMONIC_BLOCK // _MODEL_STEPS):
                 values, qu, residual = driver.evaluate(pi)
                 if residual <= tol:
                     return driver.outcome(pi, values, Status.CONVERGED)
-                a_max = greedy(qu, driver.allowed)
-                if k >= _HARMONIC_BLOCK // 2:
-                    hits[np.arange(a_max.size), a_max] = True
-                t += 1
-                pi = harmonic_step(pi, a_max, t)
+                model = _LinearModel(driver, pi, values, qu)
+                for k in range(_MODEL_STEPS):
+                    a_max = greedy(model.predict(pi), driver.allowed)
+                    if (block * _MODEL_STEPS + k) >= _HARMONIC_BLOCK // 2:
+                        hits[np.arange(a_max.size), a_max] = True
+                    t += 1
+                    pi = harmonic_step(pi, a_max, t)
             support = hits
     except _BudgetExhausted:
         pass
@@ -453,6 +478,45 @@ def _newton(
             support / support.sum(1, keepdims=True),
         )
     return None
+
+
+class _LinearModel:
+    """Q_u linear in π about an evaluated policy, on every allowed row of its open states.
+
+    Open states: the mixed ones and those whose greedy action is not their most probable
+    one, i.e. where harmonic steps move mass; elsewhere Q_u is held at its evaluated value.
+    The derivatives are the exact ones (``driver.sensitivity``) along moves of mass from
+    each state's most probable action to its other allowed ones.
+    """
+
+    def __init__(
+        self, driver: _Driver, pi: NDArray[np.float64], values: Values, qu: NDArray[np.float64]
+    ) -> None:
+        allowed = driver.allowed
+        n_actions = driver.shape[1]
+        moves = np.count_nonzero(pi, axis=1) > 1
+        moves |= greedy(qu, allowed) != np.argmax(pi, axis=1)
+        states = np.flatnonzero(moves & (allowed.sum(axis=1) > 1))
+        local_s, local_a = np.nonzero(allowed[states])
+        self.rows = states[local_s] * n_actions + local_a
+        ref = states * n_actions + np.argmax(np.where(allowed, pi, -1.0)[states], axis=1)
+        ref_of_row = ref[local_s]
+        moving = self.rows != ref_of_row
+        self.plus = self.rows[moving]
+        dq, dvar_q = driver.sensitivity(
+            pi.ravel(), values, self.plus, ref_of_row[moving], self.rows
+        )
+        sigma = np.sqrt(values.var_q[self.rows])[:, None]
+        dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
+        self.jac = dq - driver.xi * dsigma
+        self.qu = qu
+        self.pi0 = pi.ravel().copy()
+
+    def predict(self, pi: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The model's Q_u at ``pi``, shape ``(S, A)``."""
+        out = self.qu.copy().ravel()
+        out[self.rows] += self.jac @ (pi.ravel()[self.plus] - self.pi0[self.plus])
+        return out.reshape(self.qu.shape)
 
 
 class _Stop(Exception):

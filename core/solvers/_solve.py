@@ -167,7 +167,7 @@ def solve(
     its greedy policy stops it as oscillating with the cycle's best policy).
 
     ``policy="deterministic"`` runs uncertainty-aware policy iteration (eq. 16); a return to
-    an earlier policy (section 4), or 10 evaluations without a better start value, stops it
+    an earlier policy (section 4), or 5 evaluations without a better start value, stops it
     with the best policy seen (by ``d0ᵀ Σ_a π Q_u``) and the "oscillating" status.
     ``policy="stochastic"`` runs the joint iteration of eqs. 17–18 to its fixed point, where
     every action with π > 0 has maximal Q_u. ``schedule`` chooses how: ``"fast"``

@@ -206,3 +206,41 @@ def test_stochastic_fixed_points_on_sparse_grid_data_are_reached_and_verified(
     best = np.where(result.allowed, qu, -np.inf).max(axis=1)
     worst_used = np.where(pi > 0.0, qu, np.inf).min(axis=1)
     assert np.max(best - worst_used) <= tol
+
+
+@pytest.mark.parametrize("method", ["diagonal", "full"])
+def test_the_linear_model_of_q_u_is_exact_to_first_order(method: str) -> None:
+    """The model the harmonic fallback steps on: Q_u at π, and its change to O(h²)."""
+    from core.solvers import _evaluation, _sensitivity
+    from core.solvers._joint import _Driver, _LinearModel
+    from core.solvers._prepared import prepare
+
+    est = _grid_estimate(5, 100, 9)
+    prep = prepare(est)
+    values_of = getattr(_evaluation, f"{method}_values")
+    sensitivity_of = getattr(_sensitivity, f"{method}_sensitivity")
+    gamma, xi = 0.95, 1.0
+
+    def evaluator(pi, need_sigma):
+        return values_of(prep, pi, gamma, tol=1e-13)
+
+    def sensitivity(pi, values, plus, minus, rows):
+        return sensitivity_of(prep, pi, gamma, values, plus, minus, rows)
+
+    allowed = np.ones((25, 4), dtype=bool)
+    driver = _Driver(evaluator, allowed, xi, 100, np.full(25, 1 / 25), None, sensitivity)
+    rng = np.random.default_rng(0)
+    pi = rng.dirichlet(np.ones(4), size=25)
+    values, qu, _ = driver.evaluate(pi)
+    model = _LinearModel(driver, pi, values, qu)
+    np.testing.assert_allclose(model.predict(pi), qu, atol=1e-12, rtol=0)
+    direction = rng.dirichlet(np.ones(4), size=25) - pi  # stays in the simplex for h ≤ 1
+    errors = []
+    for h in (2e-3, 1e-3):
+        moved = pi + h * direction
+        exact = evaluator(moved.ravel(), True)
+        exact_qu = (exact.q - xi * np.sqrt(exact.var_q)).reshape(25, 4)
+        change = np.max(np.abs(exact_qu - qu))
+        errors.append(np.max(np.abs(model.predict(moved) - exact_qu)))
+        assert errors[-1] < 1e-2 * change
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.1)  # second order
