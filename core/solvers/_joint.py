@@ -43,7 +43,11 @@ it twice, from the tie start and from the greedy policy of the first backup (Q =
 Table 1. Both starts are kept for ξ > 0 too: there the fixed points differ as well (with
 the first start only, the returned policy changed in 64 of 308 solves: small grid problems
 and Table 1 at ξ ∈ [0.5, 4], both methods and policy kinds). At ξ = 0 one start suffices.
-If no start reaches a fixed point, the cycle of the tie start seeds the mixing.
+The fast schedule runs the second start only if the tie start converged: if it oscillates,
+its cycle seeds the mixing, as Algorithm 1's path from the same start mixes there (on 192
+stochastic solves of small grid problems, ξ ∈ {−1, 0.5, 1, 2}, skipping that second start
+changed no policy and saved 20 % of the evaluations; on the plant grid of
+bench/plant_grid.py, 12 of the full-matrix solve's 36).
 
 Residual of an iteration (reported, compared with ``tol``): the fixed-point violation
 ``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions, plus the linear
@@ -311,7 +315,10 @@ def run_joint(
         # only retrace that run. At ξ = 0 its fixed point is the optimal policy of the mean
         # model, unique under the tie rule, so a second start could only find it again.
         retrace = any(np.array_equal(myopic, idx) for idx in runs[0].visited)
-        if xi != 0.0 and not retrace:
+        # A stochastic solve whose tie start oscillates mixes from that start's cycle, which
+        # is where Algorithm 1's own path goes from the same start.
+        mixing = schedule == "fast" and runs[0].status != Status.CONVERGED
+        if xi != 0.0 and not retrace and not mixing:
             runs.append(_policy_iteration(driver, tol, myopic))
     except _BudgetExhausted:
         return driver.best_outcome(Status.MAX_ITERATIONS)
