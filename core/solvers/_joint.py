@@ -88,7 +88,9 @@ _STALL_POLICIES = 5
 
 # Harmonic steps between two root-finding attempts of the fast schedule, and steps per
 # linear model of Q_u among them (each model costs one evaluation and its derivatives).
-_HARMONIC_BLOCK = 40
+# Blocks of 20, 30 and 40: on 48 small grid problems 587, 594 and 602 evaluations; on the
+# plant grid (ξ = 1) DUIPI 24, 22 and 30, the full matrix 26, 27 and 24.
+_HARMONIC_BLOCK = 20
 _MODEL_STEPS = 10
 # Support corrections tried per root-finding attempt before harmonic steps take over.
 _SUPPORT_ATTEMPTS = 6
