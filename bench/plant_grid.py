@@ -13,18 +13,21 @@ the part of every figure that is not the solver's):
 
 * data + fit only (the floor of every other row's memory),
 * plain value iteration on the mean model (``_vi.py``, the baseline),
-* DUIPI, stochastic certain-optimal at ξ = 1 (target ≤ 0.5 s),
+* DUIPI, stochastic certain-optimal at ξ = 1, reporting its own (diagonal) evaluation
+  (target ≤ 0.5 s),
+* the same DUIPI solve with the default report, the full-matrix evaluation of the returned
+  policy (the guarantee that holds, NOTES item 9): the difference is that one evaluation,
 * full-matrix UP, stochastic certain-optimal at ξ = 1 (target ≤ 10 s, peak memory ≤ 2 GB).
 
-The solvers' outer iterations (policy evaluations) are capped by ``--max-iter`` (default 20)
-so that the script finishes in minutes whatever the solver does; the notes give the number
-of iterations, CPU seconds per iteration and whether the solve converged, so a capped run
-still shows the cost of a converged one. Plain value iteration counts sweeps instead.
+The solvers' outer iterations (policy evaluations) are capped by ``--max-iter`` (default
+200, several times what the solves need) so that the script finishes in minutes whatever
+the solver does; the notes give the number of iterations, CPU seconds per iteration and
+whether the solve converged. Plain value iteration counts sweeps instead.
 
 Run from the repository root::
 
     .venv/bin/python bench/plant_grid.py [--side 6] [--dims 4] [--transitions 10000] [--xi 1]
-        [--max-iter 20]
+        [--max-iter 200]
 """
 
 from __future__ import annotations
@@ -44,10 +47,11 @@ from bench._common import peak_rss_mib, print_environment
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
 from core.estimators import DirichletTransitions, MeanRewards, fit
+from core.solvers import solve
 
 GAMMA = 0.95
 TOL = 1e-6
-MEASUREMENTS = ("fit", "vi", "diagonal", "full")
+MEASUREMENTS = ("fit", "vi", "diagonal", "diagonal-full-report", "full")
 
 
 def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
@@ -69,18 +73,17 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
             tol=TOL,
         )
         out.update(nit=vi.nit, converged=vi.converged, mean_v=float(vi.v.mean()))
-    elif what in ("diagonal", "full"):
-        from core.solvers import solve
-
+    elif what != "fit":
         res = solve(
             est,
             xi=args.xi,
             gamma=GAMMA,
-            method=what,
+            method="full" if what == "full" else "diagonal",
             policy="stochastic",
             tol=TOL,
             allowed=mask,
             max_iter=args.max_iter,
+            report_evaluation="diagonal" if what == "diagonal" else "auto",
         )
         pi = np.asarray(res.policy)
         out.update(
@@ -104,7 +107,7 @@ def main() -> None:
     ap.add_argument("--transitions", type=int, default=10_000)
     ap.add_argument("--xi", type=float, default=1.0)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-iter", type=int, default=20, help="cap on the solvers' outer iterations")
+    ap.add_argument("--max-iter", type=int, default=200, help="cap on outer iterations")
     ap.add_argument("--only", choices=MEASUREMENTS, nargs="*", default=list(MEASUREMENTS))
     ap.add_argument("--child", choices=MEASUREMENTS, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -118,11 +121,18 @@ def main() -> None:
         f"# {plant.n_states} cells x {plant.n_actions} actions, {args.transitions} transitions, "
         f"xi={args.xi}, gamma={GAMMA}, tol={TOL}, seed={args.seed}; one subprocess per row"
     )
-    targets = {"fit": "", "vi": "(baseline)", "diagonal": "<= 0.5 s", "full": "<= 10 s, <= 2 GB"}
+    targets = {
+        "fit": "",
+        "vi": "(baseline)",
+        "diagonal": "<= 0.5 s",
+        "diagonal-full-report": "",
+        "full": "<= 10 s, <= 2 GB",
+    }
     names = {
         "fit": "data + fit only",
         "vi": "plain value iteration",
         "diagonal": f"DUIPI stochastic xi={args.xi:g}",
+        "diagonal-full-report": "  + full-matrix report",
         "full": f"full-matrix UP stochastic xi={args.xi:g}",
     }
     print(
