@@ -20,17 +20,17 @@ Three schedules:
   ``Q_u(s, a) = Q_u(s, b)`` for all supported a, b are solved for the mixing probabilities
   by Newton's method on the evaluation's exact derivatives (``_sensitivity``), a step that
   would leave the simplex stopping at its boundary. The result is verified against the limit
-  condition of the
-  harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a failed verification
-  adjusts the support (drops actions driven to 0 or below, adds better ones) and otherwise
-  falls back to blocks of harmonic steps, each followed by a new root-finding attempt. The
-  harmonic steps of a block read Q_u off a linear model (the exact derivatives at an
-  evaluated π, on the states where the steps move mass), re-linearised every
-  ``_MODEL_STEPS`` steps: one evaluation and one Jacobian per 10 steps instead of 10
-  evaluations. They only choose the next support guess and start; the verification is
-  always on an exact evaluation. Measured on the plant grid of bench/plant_grid.py (ξ = 1):
-  the full-matrix solve took 47 evaluations instead of 87, DUIPI 43 instead of 65; on 48
-  small grid problems 810 instead of 1470.
+  condition of the harmonic schedule (every action with π > 0 has maximal Q_u, π ≥ 0); a
+  failed verification adjusts the support (drops actions driven to 0 or below, adds better
+  ones) and otherwise falls back to blocks of harmonic steps, each followed by a new
+  root-finding attempt. The harmonic steps of a block read Q_u off a linear model (the
+  exact derivatives at an evaluated π, on the states where the steps move mass),
+  re-linearised every ``_MODEL_STEPS`` steps: one evaluation and one Jacobian per 10 steps
+  instead of 10 evaluations. They only choose the next support guess and start; the
+  verification is always on an exact evaluation. Measured with blocks of 40 steps on the
+  plant grid of bench/plant_grid.py (ξ = 1): the full-matrix solve took 47 evaluations
+  instead of 87 with exact harmonic steps, DUIPI 43 instead of 65; on 48 small grid problems
+  810 instead of 1470.
 
 Several fixed points (NOTES item 4: for ξ < 0 several deterministic policies can be
 self-consistent). Algorithm 1 leaves the choice to its path: its first backups see short
