@@ -147,6 +147,49 @@ def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() 
     np.testing.assert_array_equal(outcome.pi[:, 0], np.ones(n_states))
 
 
+def test_a_second_start_that_joins_the_first_run_ends_there() -> None:
+    # A made-up evaluator over 4 states whose greedy policy (as a number in binary) follows
+    # 0 -> 1 -> 2 -> 3 -> 0 (the tie start's cycle) and 8 -> 9 -> 2 (the second start's path
+    # into it); start values rise with every evaluation, so no stall rule ends a run.
+    from core.solvers._evaluation import Values
+    from core.solvers._joint import run_joint
+
+    n_states = 4
+    weights = 2 ** np.arange(n_states)
+    successor = {0: 1, 1: 2, 2: 3, 3: 0, 8: 9, 9: 2}
+    evaluated: list[int] = []
+
+    def bits(number: int) -> np.ndarray:
+        return number // weights % 2
+
+    def evaluator(pi_flat: np.ndarray, need_sigma: bool) -> Values:
+        number = int(pi_flat.reshape(n_states, 2).argmax(axis=1) @ weights)
+        q = np.zeros((n_states, 2))
+        q[np.arange(n_states), bits(successor[number])] = 1.0
+        q += 10.0 * len(evaluated)
+        evaluated.append(number)
+        flat = q.ravel()
+        return Values(flat, np.zeros_like(flat), q.max(axis=1), np.zeros(n_states), 0.0, 0.0)
+
+    first_qu = np.zeros((n_states, 2))
+    first_qu[np.arange(n_states), bits(8)] = 1.0
+    outcome = run_joint(
+        evaluator,
+        np.ones((n_states, 2), dtype=bool),
+        xi=1.0,
+        schedule="deterministic",
+        tol=1e-9,
+        max_iter=1000,
+        start=np.full(n_states, 1.0 / n_states),
+        first_qu=first_qu,
+        callback=None,
+        sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
+    )
+    assert outcome.status == Status.OSCILLATING
+    # Retracing from 2 would have evaluated 2, 3, 0 and 1 again.
+    assert evaluated == [0, 1, 2, 3, 8, 9]
+
+
 def _grid_estimate(side: int, n: int, seed: int):
     """Scattered transitions on a side×side grid; action 2k / 2k+1 pushes axis k up / down."""
     from core.counts import TransitionCounts
