@@ -12,6 +12,7 @@ absorbing terminal state. Value vectors of shape ``(S,)`` are extended by a term
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -120,8 +121,6 @@ class Prepared:
         P2: The squared-probability operator (DUIPI's ``Σ p² x``).
         PR: The ``p * R`` operator.
         P2R: The ``p² * R`` operator.
-        sparse_rows: The rows of P's sparse part with an entry in a non-terminal column, and
-            that part restricted to them and to the S non-terminal columns (CSR).
         warm: The last solution of each iteratively solved policy system, by name: the
             start of the next solve of that system (a cache; results depend on it only
             within the iteration's tolerance).
@@ -138,10 +137,23 @@ class Prepared:
     P2: Operator
     PR: Operator
     P2R: Operator
-    sparse_rows: tuple[NDArray[np.int64], sp.csr_array]
     warm: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     inverse: InverseCache = field(default_factory=lambda: InverseCache())
     factors: dict[str, Factorisation] = field(default_factory=dict)
+
+    @cached_property
+    def sparse_rows(self) -> tuple[NDArray[np.int64], sp.csr_array]:
+        """P's sparse part on its rows with a non-terminal entry and on the S non-terminal columns.
+
+        Returns the rows and that part (CSR). Only the full-matrix evaluation uses it, hence
+        formed on first use (at RiverSwim's size building it had been 8 % of an online DUIPI
+        step).
+        """
+        op, s = self.P, self.n_states
+        keep = op.col < s
+        rows, local = np.unique(op.entry_row[keep], return_inverse=True)
+        sub = sp.csr_array((op.data[keep], (local.ravel(), op.col[keep])), shape=(rows.size, s))
+        return rows.astype(np.int64), sub
 
     def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""
@@ -226,12 +238,4 @@ def prepare(estimate: Estimate) -> Prepared:
         P2=_operator(estimate.P2),
         PR=_operator(estimate.PR),
         P2R=_operator(estimate.P2R),
-        sparse_rows=_sparse_rows(p_op, estimate.n_states),
     )
-
-
-def _sparse_rows(op: Operator, n_states: int) -> tuple[NDArray[np.int64], sp.csr_array]:
-    keep = op.col < n_states
-    rows, local = np.unique(op.entry_row[keep], return_inverse=True)
-    sub = sp.csr_array((op.data[keep], (local.ravel(), op.col[keep])), shape=(rows.size, n_states))
-    return rows.astype(np.int64), sub
