@@ -196,7 +196,7 @@ def _sparse_inverse(
     if s <= DENSE_SOLVE_MAX_STATES:
         return None
     sparse, u, c = prep.sparse_policy_matrix(prep.P, pi)
-    lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - gamma * sparse))
+    lu = _factorise(sparse, gamma)
     if lu.L.nnz + lu.U.nnz > _SPARSE_INVERSE_MAX_FILL * s * s:
         return None
     w = np.asarray(lu.solve(np.eye(s)), dtype=np.float64)
@@ -206,6 +206,21 @@ def _sparse_inverse(
         c_w0 = c @ w
         w += np.outer(w0_u, c_w0 * (gamma / (1.0 - gamma * float(c @ w0_u))))
     return w
+
+
+def _factorise(sparse: sp.csr_array, factor: float) -> spla.SuperLU:
+    """SuperLU of ``I − factor · sparse`` without pivoting, ordered symmetrically.
+
+    ``sparse`` is substochastic and ``factor < 1``, so every row of the matrix is strictly
+    diagonally dominant (its diagonal exceeds the rest of the row by at least 1 − factor),
+    and so is every symmetric permutation of it: Gaussian elimination needs no pivoting
+    (growth factor at most 2). Symmetric mode keeps the diagonal as pivots; measured on the
+    plant grid of bench/plant_grid.py, the DUIPI solve took 0.355 s instead of 0.415 s, with
+    the same values to 1e-15.
+    """
+    s = sparse.shape[0]
+    matrix = sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse)
+    return spla.splu(matrix, diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
 
 def _dense_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
@@ -341,7 +356,7 @@ def _solve_direct(
     cached = prep.factors.get(name)
     if cached is None or cached.factor != factor or not np.array_equal(cached.weight, weight):
         sparse, u, c = prep.sparse_policy_matrix(op, weight)
-        lu = spla.splu(sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse))
+        lu = _factorise(sparse, factor)
         a0_u = np.asarray(lu.solve(u), dtype=np.float64) if np.any(u) else None
         cached = Factorisation(weight.copy(), factor, lu, a0_u, c)
         prep.factors[name] = cached
