@@ -9,7 +9,8 @@ action in a state with none), passed explicitly to the baseline too.
 
 Measurements, each in its own subprocess so that peak memory figures do not mix (peak RSS
 from the child's VmHWM, ``_common.peak_rss_mib``; the "data + fit only" row is
-the part of every figure that is not the solver's):
+the part of every figure that is not the solver's). Each child first runs its measurement
+once on a 256-cell grid (``_warm_up``), so that one-time first-call costs are not timed:
 
 * data + fit only (the floor of every other row's memory),
 * plain value iteration on the mean model (``_vi.py``, the baseline),
@@ -54,6 +55,41 @@ TOL = 1e-6
 MEASUREMENTS = ("fit", "vi", "diagonal", "diagonal-full-report", "full")
 
 
+def _warm_up(what: str, args: argparse.Namespace) -> None:
+    """The same measurement once on a 4⁴-cell grid, so that first-call costs are not timed.
+
+    The first call of a scipy or LAPACK routine in a process pays for loading and
+    initialising it (~0.1 s in all on this machine); a service worker pays that once.
+    256 cells, above the dense-solve limit, take the same code paths as the plant grid.
+    """
+    small = PlantGrid(4, 4, args.actions)
+    counts = small.counts(2000, np.random.default_rng(args.seed))
+    est = fit(counts, DirichletTransitions(1.0 / small.n_states), MeanRewards())
+    mask = default_allowed(est.supported, small.n_actions)
+    if what == "vi":
+        value_iteration(
+            est.P.sparse,
+            est.r_mean,
+            n_actions=small.n_actions,
+            gamma=GAMMA,
+            p_low_rank=(est.P.row_weight, est.P.col_support),
+            allowed=mask,
+            tol=TOL,
+        )
+        return
+    solve(
+        est,
+        xi=args.xi,
+        gamma=GAMMA,
+        method="full" if what == "full" else "diagonal",
+        policy="stochastic",
+        tol=TOL,
+        allowed=mask,
+        max_iter=args.max_iter,
+        report_evaluation="diagonal" if what == "diagonal" else "auto",
+    )
+
+
 def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
     """One measurement in this (child) process; returns the figures as a dict."""
     plant = PlantGrid(args.side, args.dims, args.actions)
@@ -61,6 +97,8 @@ def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
     est = fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards())
     mask = default_allowed(est.supported, plant.n_actions)
     out: dict[str, object] = {"nnz": counts.nnz}
+    if what != "fit":
+        _warm_up(what, args)
     t0, c0 = time.perf_counter(), time.process_time()
     if what == "vi":
         vi = value_iteration(
