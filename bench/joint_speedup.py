@@ -15,6 +15,12 @@ Printed per row: sweeps (outer iterations: harmonic steps, or policy evaluations
 scheme) and seconds of each schedule, whether each converged to ``--tol``, the speed-up, and
 max |Δπ| between the two policies.
 
+One row differs by design: Table 1 at ξ = −4 (max |Δπ| = 1). Both schedules converge, to two
+deterministic fixed points (NOTES item 4): the harmonic schedule on exact evaluations stays
+at its tie start's, π = (1, 0) in both states (start value 74.197); the fast scheme's rule,
+the larger start value of its two starts, gives π(s₀) = (0, 1), π(s₁) = (1, 0) (74.383),
+which is Table 1's row.
+
 Run from the repository root::
 
     .venv/bin/python bench/joint_speedup.py [--tol 1e-6] [--max-iter 100000]
