@@ -29,6 +29,11 @@ __all__ = ["DENSE_SOLVE_MAX_STATES", "Factorisation", "InverseCache", "Prepared"
 # evaluation take ~1 s.
 DENSE_SOLVE_MAX_STATES = 200
 
+# Operators with at most this many entries (S·A × (S+1)) are also held densely: one BLAS
+# product replaces the sparse gathers and the rank-one update, whose numpy call overheads
+# dominate problems of RiverSwim's size re-solved in an online loop.
+_DENSE_OPERATOR_MAX_ENTRIES = 4096
+
 # Up to this many stored entries a matrix-vector product is one numpy gather + bincount,
 # which avoids scipy's per-call overhead (~10 µs) that dominates tiny problems (RiverSwim
 # solved in an online loop); beyond it scipy's CSR kernel is faster.
@@ -80,6 +85,8 @@ class Operator:
         sparse: The original CSR part, shape ``(n, S+1)``.
         row_weight: Shape ``(n,)``; the rank-one part's row weights.
         col_support: Shape ``(S+1,)``; the rank-one part's columns.
+        dense: The whole matrix ``(n, S+1)`` (sparse part plus rank one) when it has at most
+            ``_DENSE_OPERATOR_MAX_ENTRIES`` entries, else None.
     """
 
     data: NDArray[np.float64]
@@ -88,9 +95,12 @@ class Operator:
     sparse: sp.csr_array
     row_weight: NDArray[np.float64]
     col_support: NDArray[np.float64]
+    dense: NDArray[np.float64] | None
 
     def matvec(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``M @ x`` for ``x`` of shape ``(S+1,)`` or ``(S+1, k)``."""
+        if self.dense is not None:
+            return np.asarray(self.dense @ x)
         low_rank = self.col_support @ x
         if x.ndim == 1:
             if self.data.size <= _BINCOUNT_MAX_NNZ:
@@ -177,6 +187,10 @@ class Prepared:
             the full method's size limit (an O(S²) array).
         """
         s = self.n_states
+        if op.dense is not None:
+            a = self.n_actions
+            weighted = weight.reshape(s, a, 1) * op.dense.reshape(s, a, s + 1)
+            return np.asarray(weighted.sum(axis=1)[:, :s])
         keys = self.state_of_row[op.entry_row] * (s + 1) + op.col
         flat = np.bincount(keys, weights=op.data * weight[op.entry_row], minlength=s * (s + 1))
         out: NDArray[np.float64] = flat.astype(np.float64).reshape(s, s + 1)[:, :s]
@@ -215,13 +229,19 @@ def _operator(op: SparseRankOne) -> Operator:
         csr.sum_duplicates()
     indptr = np.asarray(csr.indptr, dtype=np.int64)
     entry_row = np.repeat(np.arange(indptr.size - 1, dtype=np.int64), indptr[1:] - indptr[:-1])
+    row_weight = np.asarray(op.row_weight, dtype=np.float64)
+    col_support = np.asarray(op.col_support, dtype=np.float64)
+    dense = None
+    if csr.shape[0] * csr.shape[1] <= _DENSE_OPERATOR_MAX_ENTRIES:
+        dense = csr.toarray() + np.outer(row_weight, col_support)
     return Operator(
         data=np.asarray(csr.data, dtype=np.float64),
         col=np.asarray(csr.indices, dtype=np.int64),
         entry_row=entry_row,
         sparse=csr,
-        row_weight=np.asarray(op.row_weight, dtype=np.float64),
-        col_support=np.asarray(op.col_support, dtype=np.float64),
+        row_weight=row_weight,
+        col_support=col_support,
+        dense=dense,
     )
 
 

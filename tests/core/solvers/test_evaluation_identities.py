@@ -250,3 +250,26 @@ def test_lu_factorisations_are_reused_only_for_their_own_policy(
     for a, b in zip(expected, found, strict=True):
         np.testing.assert_allclose(b, a, atol=1e-13, rtol=0)
     assert np.array_equal(reused.factors["value"].weight, first)
+
+
+@pytest.mark.parametrize("method", ["diagonal", "full"])
+def test_dense_and_sparse_operators_give_the_same_evaluation(
+    method: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from core.solvers import _prepared
+
+    mdp = _mdp(8, 0.5, n_states=5, n_actions=3)
+    pi = _policy(8, 5, 3).ravel()
+    values_of = getattr(evaluation_module, f"{method}_values")
+    dense_prep = _prepared.prepare(mdp.estimate)
+    assert dense_prep.P.dense is not None
+    monkeypatch.setattr(_prepared, "_DENSE_OPERATOR_MAX_ENTRIES", 0)
+    sparse_prep = _prepared.prepare(mdp.estimate)
+    assert sparse_prep.P.dense is None
+    dense = values_of(dense_prep, pi, 0.9, tol=1e-13)
+    sparse = values_of(sparse_prep, pi, 0.9, tol=1e-13)
+    for field in ("q", "var_q", "v", "var_v"):
+        np.testing.assert_allclose(getattr(dense, field), getattr(sparse, field), atol=1e-13)
+    _, cov_q, _ = dense_evaluation(mdp, pi.reshape(5, 3), 0.9)
+    if method == "full":
+        np.testing.assert_allclose(dense.var_q, np.diag(cov_q), atol=TOL, rtol=0)
