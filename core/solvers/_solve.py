@@ -26,6 +26,7 @@ from core.solvers._qm import run_qm
 from core.solvers._results import Evaluation, SolveResult
 from core.solvers._sensitivity import diagonal_sensitivity, full_sensitivity
 from core.solvers._status import STATUS_MESSAGES, QModificationWarning, Status
+from core.solvers._threads import one_blas_thread
 from core.solvers._validation import (
     check_choice,
     check_full_size,
@@ -107,6 +108,7 @@ def _evaluation(
     )
 
 
+@one_blas_thread
 def evaluate(
     estimate: Estimate,
     policy: NDArray[np.float64],
@@ -142,6 +144,7 @@ def evaluate(
     return _evaluation(prep, values, method, d0)
 
 
+@one_blas_thread
 def solve(
     estimate: Estimate,
     *,
@@ -327,7 +330,8 @@ def _solve_qm(
             f"DUIPI-QM with |xi| + gamma = {abs(xi) + gamma!r} >= 1 may diverge "
             "(paper section 7.2); divergence is detected and reported"
         )
-        warnings.warn(msg, QModificationWarning, stacklevel=3)
+        # The caller of solve(), past one_blas_thread's wrapper.
+        warnings.warn(msg, QModificationWarning, stacklevel=4)
     budget = check_max_iter(max_iter, _DEFAULT_MAX_SWEEPS)
     outcome = run_qm(prep, mask, xi=xi, gamma=gamma, tol=tol, max_iter=budget, callback=callback)
     shape = mask.shape
