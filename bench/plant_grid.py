@@ -10,7 +10,7 @@ action in a state with none), passed explicitly to the baseline too.
 Measurements, each in its own subprocess so that peak memory figures do not mix (peak RSS
 from the child's VmHWM, ``_common.peak_rss_mib``; the "data + fit only" row is
 the part of every figure that is not the solver's). Each child first runs its measurement
-once on a 256-cell grid (``_warm_up``), so that one-time first-call costs are not timed:
+once on a 256-cell grid, so that one-time first-call costs are not timed (see ``_child``):
 
 * data + fit only (the floor of every other row's memory),
 * plain value iteration on the mean model (``_vi.py``, the baseline),
@@ -47,6 +47,7 @@ import numpy as np
 from bench._common import peak_rss_mib, print_environment
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
+from core.estimate import Estimate
 from core.estimators import DirichletTransitions, MeanRewards, fit
 from core.solvers import solve
 
@@ -55,29 +56,32 @@ TOL = 1e-6
 MEASUREMENTS = ("fit", "vi", "diagonal", "diagonal-full-report", "full")
 
 
-def _warm_up(what: str, args: argparse.Namespace) -> None:
-    """The same measurement once on a 4⁴-cell grid, so that first-call costs are not timed.
+def _estimate(
+    side: int, dims: int, args: argparse.Namespace, transitions: int
+) -> tuple[Estimate, int]:
+    """The synthetic plant's estimate and its number of stored count entries."""
+    plant = PlantGrid(side, dims, args.actions)
+    counts = plant.counts(transitions, np.random.default_rng(args.seed))
+    return fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards()), counts.nnz
 
-    The first call of a scipy or LAPACK routine in a process pays for loading and
-    initialising it (~0.1 s in all on this machine); a service worker pays that once.
-    256 cells, above the dense-solve limit, take the same code paths as the plant grid.
-    """
-    small = PlantGrid(4, 4, args.actions)
-    counts = small.counts(2000, np.random.default_rng(args.seed))
-    est = fit(counts, DirichletTransitions(1.0 / small.n_states), MeanRewards())
-    mask = default_allowed(est.supported, small.n_actions)
+
+def _run(what: str, est: Estimate, args: argparse.Namespace) -> dict[str, object]:
+    """Measurement ``what`` on ``est``, untimed; returns its notes."""
+    mask = default_allowed(est.supported, est.n_actions)
     if what == "vi":
-        value_iteration(
+        vi = value_iteration(
             est.P.sparse,
             est.r_mean,
-            n_actions=small.n_actions,
+            n_actions=est.n_actions,
             gamma=GAMMA,
             p_low_rank=(est.P.row_weight, est.P.col_support),
             allowed=mask,
             tol=TOL,
         )
-        return
-    solve(
+        return {"nit": vi.nit, "converged": vi.converged, "mean_v": float(vi.v.mean())}
+    if what == "fit":
+        return {}
+    res = solve(
         est,
         xi=args.xi,
         gamma=GAMMA,
@@ -88,49 +92,28 @@ def _warm_up(what: str, args: argparse.Namespace) -> None:
         max_iter=args.max_iter,
         report_evaluation="diagonal" if what == "diagonal" else "auto",
     )
+    pi = np.asarray(res.policy)
+    return {
+        "nit": res.nit,
+        "converged": res.converged,
+        "message": res.message,
+        "stochastic_states": int(np.sum(pi.max(axis=1) < 1 - 1e-9)),
+        "mean_v": float(np.asarray(res.v).mean()),
+    }
 
 
 def _child(what: str, args: argparse.Namespace) -> dict[str, object]:
-    """One measurement in this (child) process; returns the figures as a dict."""
-    plant = PlantGrid(args.side, args.dims, args.actions)
-    counts = plant.counts(args.transitions, np.random.default_rng(args.seed))
-    est = fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards())
-    mask = default_allowed(est.supported, plant.n_actions)
-    out: dict[str, object] = {"nnz": counts.nnz}
-    if what != "fit":
-        _warm_up(what, args)
+    """One measurement in this (child) process; returns the figures as a dict.
+
+    The measurement runs once untimed on a 4⁴-cell grid first: the first call of a scipy or
+    LAPACK routine in a process pays for loading and initialising it (~0.1 s in all on this
+    machine), which a service worker pays once. 256 cells, above the dense-solve limit, take
+    the same code paths as the plant grid.
+    """
+    est, nnz = _estimate(args.side, args.dims, args, args.transitions)
+    _run(what, _estimate(4, 4, args, 2000)[0], args)
     t0, c0 = time.perf_counter(), time.process_time()
-    if what == "vi":
-        vi = value_iteration(
-            est.P.sparse,
-            est.r_mean,
-            n_actions=plant.n_actions,
-            gamma=GAMMA,
-            p_low_rank=(est.P.row_weight, est.P.col_support),
-            allowed=mask,
-            tol=TOL,
-        )
-        out.update(nit=vi.nit, converged=vi.converged, mean_v=float(vi.v.mean()))
-    elif what != "fit":
-        res = solve(
-            est,
-            xi=args.xi,
-            gamma=GAMMA,
-            method="full" if what == "full" else "diagonal",
-            policy="stochastic",
-            tol=TOL,
-            allowed=mask,
-            max_iter=args.max_iter,
-            report_evaluation="diagonal" if what == "diagonal" else "auto",
-        )
-        pi = np.asarray(res.policy)
-        out.update(
-            nit=res.nit,
-            converged=res.converged,
-            message=res.message,
-            stochastic_states=int(np.sum(pi.max(axis=1) < 1 - 1e-9)),
-            mean_v=float(np.asarray(res.v).mean()),
-        )
+    out: dict[str, object] = {"nnz": nnz, **_run(what, est, args)}
     out["seconds"] = time.perf_counter() - t0
     out["cpu_seconds"] = time.process_time() - c0
     out["peak_rss_mib"] = peak_rss_mib()
