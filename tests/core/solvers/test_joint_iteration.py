@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
 from core.solvers import Status, evaluate, solve
+from core.solvers._evaluation import Values
+from core.solvers._joint import JointOutcome, run_joint
 from tests.core.solvers import literal_algorithm1 as literal
 from tests.core.solvers._mdps import random_mdp
 
@@ -109,11 +113,35 @@ def test_deterministic_policy_iteration_detects_oscillation_and_returns_the_best
     assert np.any((mixed.policy > 0) & (mixed.policy < 1))
 
 
+def _values(q: np.ndarray) -> Values:
+    """Made-up evaluation values with ``Q = q`` ``(S, 2)``, V its row maxima, no variance."""
+    flat = q.ravel()
+    return Values(flat, np.zeros_like(flat), q.max(axis=1), np.zeros(q.shape[0]), 0.0, 0.0)
+
+
+def _deterministic_run(
+    evaluator: Callable[[np.ndarray, bool], Values], first_qu: np.ndarray
+) -> JointOutcome:
+    """The deterministic schedule on a made-up evaluator, every action allowed, ξ = 1."""
+    n_states = first_qu.shape[0]
+    return run_joint(
+        evaluator,
+        np.ones(first_qu.shape, dtype=bool),
+        xi=1.0,
+        schedule="deterministic",
+        tol=1e-9,
+        max_iter=1000,
+        start=np.full(n_states, 1.0 / n_states),
+        first_qu=first_qu,
+        callback=None,
+        sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
+    )
+
+
 def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() -> None:
     # A made-up evaluator whose greedy policy counts up in binary (never the same policy
     # twice in 2¹² steps) while every start value is lower than the one before.
-    from core.solvers._evaluation import Values
-    from core.solvers._joint import _STALL_POLICIES, run_joint
+    from core.solvers._joint import _STALL_POLICIES
 
     n_states = 12
     weights = 2 ** np.arange(n_states)
@@ -126,21 +154,9 @@ def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() 
         q[np.arange(n_states), following] = 1.0
         q -= 10.0 * len(calls)
         calls.append(len(calls))
-        flat = q.ravel()
-        return Values(flat, np.zeros_like(flat), q.max(axis=1), np.zeros(n_states), 0.0, 0.0)
+        return _values(q)
 
-    outcome = run_joint(
-        evaluator,
-        np.ones((n_states, 2), dtype=bool),
-        xi=1.0,
-        schedule="deterministic",
-        tol=1e-9,
-        max_iter=1000,
-        start=np.full(n_states, 1.0 / n_states),
-        first_qu=np.zeros((n_states, 2)),
-        callback=None,
-        sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
-    )
+    outcome = _deterministic_run(evaluator, np.zeros((n_states, 2)))
     assert outcome.status == Status.OSCILLATING
     # The first evaluation is the best; the run ends after _STALL_POLICIES without progress.
     assert len(outcome.residuals) == 1 + _STALL_POLICIES
@@ -151,9 +167,6 @@ def test_a_second_start_that_joins_the_first_run_ends_there() -> None:
     # A made-up evaluator over 4 states whose greedy policy (as a number in binary) follows
     # 0 -> 1 -> 2 -> 3 -> 0 (the tie start's cycle) and 8 -> 9 -> 2 (the second start's path
     # into it); start values rise with every evaluation, so no stall rule ends a run.
-    from core.solvers._evaluation import Values
-    from core.solvers._joint import run_joint
-
     n_states = 4
     weights = 2 ** np.arange(n_states)
     successor = {0: 1, 1: 2, 2: 3, 3: 0, 8: 9, 9: 2}
@@ -168,23 +181,11 @@ def test_a_second_start_that_joins_the_first_run_ends_there() -> None:
         q[np.arange(n_states), bits(successor[number])] = 1.0
         q += 10.0 * len(evaluated)
         evaluated.append(number)
-        flat = q.ravel()
-        return Values(flat, np.zeros_like(flat), q.max(axis=1), np.zeros(n_states), 0.0, 0.0)
+        return _values(q)
 
     first_qu = np.zeros((n_states, 2))
     first_qu[np.arange(n_states), bits(8)] = 1.0
-    outcome = run_joint(
-        evaluator,
-        np.ones((n_states, 2), dtype=bool),
-        xi=1.0,
-        schedule="deterministic",
-        tol=1e-9,
-        max_iter=1000,
-        start=np.full(n_states, 1.0 / n_states),
-        first_qu=first_qu,
-        callback=None,
-        sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
-    )
+    outcome = _deterministic_run(evaluator, first_qu)
     assert outcome.status == Status.OSCILLATING
     # Retracing from 2 would have evaluated 2, 3, 0 and 1 again.
     assert evaluated == [0, 1, 2, 3, 8, 9]
