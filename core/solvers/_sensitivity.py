@@ -44,6 +44,21 @@ def _rows(op: Operator, rows: NDArray[np.int64], x: NDArray[np.float64]) -> NDAr
     return np.asarray(sub @ x) + np.outer(op.row_weight[rows], op.col_support @ x)
 
 
+def _pi2_per_state(
+    prep: Prepared, pi: NDArray[np.float64], need: NDArray[np.int64], x: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """``Σ_a π(s,a)² x(s,a)`` per state, for ``x`` given on the sorted rows ``need``: (S, m).
+
+    Both variances weigh δU so (δσV²'s right-hand side, δD), which is why δU is only formed
+    at ``rows`` and where π > 0: (k, m) arrays instead of (n, m).
+    """
+    weigh = sp.csr_array(
+        (pi[need] ** 2, (prep.state_of_row[need], np.arange(need.size))),
+        shape=(prep.n_states, need.size),
+    )
+    return np.asarray(weigh @ x)
+
+
 def diagonal_sensitivity(
     prep: Prepared,
     pi: NDArray[np.float64],
@@ -86,16 +101,11 @@ def diagonal_sensitivity(
     dv_ext = _extend_rows(solve_columns(prep, prep.P, pi, gamma, rhs, name="value"))
     v_ext = prep.extend(values.v)
     v_dv = v_ext[:, None] * dv_ext
-    # δU only where it is used: at ``rows`` and where π > 0 (δσV²'s right-hand side weighs
-    # it by π²), (k, m) arrays instead of (n, m).
-    need = np.union1d(np.flatnonzero(pi > 0.0), rows)
+    need = np.union1d(np.flatnonzero(pi > 0.0), rows)  # where δU is used (_pi2_per_state)
     du = 2.0 * gamma * (_rows(prep.PR, need, dv_ext) - _rows(prep.P2R, need, dv_ext))
     du += 2.0 * gamma**2 * (_rows(prep.P, need, v_dv) - _rows(prep.P2, need, v_dv))
     du *= est.cov_scale[need, None]
-    weigh = sp.csr_array(
-        (pi[need] ** 2, (prep.state_of_row[need], np.arange(need.size))), shape=(s, need.size)
-    )
-    rhs2 = np.asarray(weigh @ du)
+    rhs2 = _pi2_per_state(prep, pi, need, du)
     rhs2[state, cols] += 2.0 * (pi[plus] * values.var_q[plus] - pi[minus] * values.var_q[minus])
     dvar_v = solve_columns(prep, prep.P2, pi**2, gamma**2, rhs2, name="variance")
     at = np.searchsorted(need, rows)  # positions of ``rows`` in ``need``
@@ -150,18 +160,13 @@ def full_sensitivity(
     dv_ext = _extend_rows(w[:, state] * dq_move)
     v_ext = prep.extend(values.v)
     u = full_pair_variance(prep, values.q, v_ext, gamma)
-    # δU and δQ only where they are used: at ``rows`` and where π > 0 (δD weighs δU by π²),
-    # (k, m) arrays instead of (n, m).
-    need = np.union1d(np.flatnonzero(pi > 0.0), rows)
+    need = np.union1d(np.flatnonzero(pi > 0.0), rows)  # where δU is used (_pi2_per_state)
     dq = gamma * _rows(prep.P, need, dv_ext)
     du = 2.0 * gamma * _rows(prep.PR, need, dv_ext)
     du += 2.0 * gamma**2 * _rows(prep.P, need, v_ext[:, None] * dv_ext)
     du = est.cov_scale[need, None] * (du - 2.0 * values.q[need, None] * dq)
     d = prep.per_state(pi**2 * u)
-    weigh = sp.csr_array(
-        (pi[need] ** 2, (prep.state_of_row[need], np.arange(need.size))), shape=(s, need.size)
-    )
-    dd = np.asarray(weigh @ du)
+    dd = _pi2_per_state(prep, pi, need, du)
     dd[state, cols] += 2.0 * (pi[plus] * u[plus] - pi[minus] * u[minus])
     at = np.searchsorted(need, rows)  # positions of ``rows`` in ``need``
     # z_j = ΔP_σj W, (m, S): the sparse rows' difference times W, plus the rank-one part.
