@@ -34,14 +34,14 @@ from tests.service._server import REPO_ROOT, Server, running_server, start_serve
 EXAMPLES = REPO_ROOT / "examples"
 WAIT_S = 60.0
 SQLITE_FILES = {"sigmaq.sqlite3", "sigmaq.sqlite3-wal", "sigmaq.sqlite3-shm"}
-# A 30 × 30 grid with 3 actions: the full-matrix solve runs for seconds on this machine and
-# reports progress after its first iterations, so it is surely running when the test kills
-# it (the test waits for a reported iteration before killing). On 20 × 20 it came to finish
-# before the test saw it running.
+# A 40 × 40 grid with 3 actions: the full-matrix solve runs for ~3 s on this machine and
+# reports its first iteration after ~0.4 s, so it is surely running when the test kills it
+# (the test waits for a reported iteration before killing). On 20 × 20 it came to finish
+# in 0.1 s, before the test saw it running; 30 × 30 left a window of only 0.6 s.
 SLOW_GRID = {
     "dims": [
-        {"name": "x", "kind": "uniform", "bins": 30, "low": 0.0, "high": 1.0},
-        {"name": "y", "kind": "uniform", "bins": 30, "low": 0.0, "high": 1.0},
+        {"name": "x", "kind": "uniform", "bins": 40, "low": 0.0, "high": 1.0},
+        {"name": "y", "kind": "uniform", "bins": 40, "low": 0.0, "high": 1.0},
     ]
 }
 SLOW_LOG = {
@@ -327,7 +327,7 @@ def test_a_kill_during_a_solve_fails_the_job_as_interrupted_and_keeps_earlier_re
             assert wait_job(client, quick["job_id"])["status"] == "succeeded"
             report = client.get(f"/v1/policies/{quick['id']}").json()
             cells = report["solutions"][0]["cells"]
-            assert len(cells) == 900
+            assert len(cells) == 1600
             assert all(abs(sum(c["probs"]) - 1.0) < 1e-9 for c in cells)
     finally:
         restarted.stop()
