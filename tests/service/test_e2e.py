@@ -2,8 +2,9 @@
 
 upload → model → policy → job → report → table (JSON and CSV) → act, on the paper's Table 1
 example (the two-state MDP of section 8.1, ``examples/table1.*``). The boiler example is left
-out: its solve takes 7–11 s even with DUIPI (1,296 cells), too slow for this suite; the crash
-tests run a 400-cell, two-dimensional grid through the same API.
+out: its policy job takes 1.5 s with DUIPI and 4.6 s with the full matrix (1080 cells,
+measured through a real server), long for this suite; the crash tests run a 1600-cell,
+two-dimensional grid through the same API.
 The numbers are checked against the paper's Table 1 and against independent computations
 (Φ by ``math.erf``, argmax by hand), never against an earlier output of the service.
 """
