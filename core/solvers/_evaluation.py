@@ -354,11 +354,16 @@ def _solve_direct(
         a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
         return np.asarray(np.linalg.solve(a_mat, rhs))
     cached = prep.factors.get(name)
-    if cached is None or cached.factor != factor or not np.array_equal(cached.weight, weight):
+    if (
+        cached is None
+        or cached.op is not op
+        or cached.factor != factor
+        or not np.array_equal(cached.weight, weight)
+    ):
         sparse, u, c = prep.sparse_policy_matrix(op, weight)
         lu = _factorise(sparse, factor)
         a0_u = np.asarray(lu.solve(u), dtype=np.float64) if np.any(u) else None
-        cached = Factorisation(weight.copy(), factor, lu, a0_u, c)
+        cached = Factorisation(op, weight.copy(), factor, lu, a0_u, c)
         prep.factors[name] = cached
     x = np.asarray(cached.lu.solve(rhs), dtype=np.float64)
     if cached.a0_u is not None:

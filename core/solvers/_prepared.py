@@ -60,13 +60,14 @@ class InverseCache:
 
 @dataclass(frozen=True, eq=False)
 class Factorisation:
-    """A sparse LU of ``I − factor·sparse`` for the policy weights ``weight`` (internal).
+    """A sparse LU of ``I − factor·sparse`` for the operator ``op`` weighted by ``weight``.
 
     ``a0_u`` is the LU's solution for the rank-one part's column ``u`` (None without one) and
     ``c`` its row, for Sherman–Morrison. Kept because the derivatives of an evaluation solve
     its two systems again for the same π.
     """
 
+    op: Operator
     weight: NDArray[np.float64]
     factor: float
     lu: spla.SuperLU
