@@ -119,6 +119,8 @@ def evaluate(
 ) -> Evaluation:
     """Q^π, σQ^π, V^π, σV^π and the start-state guarantee of a fixed stochastic policy.
 
+    Runs with one BLAS thread, as :func:`solve` does (``core.solvers._threads``).
+
     Args:
         estimate: The fitted model.
         policy: Shape ``(S, A)``; ``π(a|s)``, rows summing to 1.
@@ -168,6 +170,10 @@ def solve(
     eq. 30), ``"diagonal-qm"`` backs up Q_u itself (DUIPI-QM, section 7.2; deterministic by
     construction, ``policy`` is ignored and reported as ``"deterministic"``; a limit cycle of
     its greedy policy stops it as oscillating with the cycle's best policy).
+
+    The solve runs with every BLAS library limited to one thread and restores their setting
+    afterwards: numpy's and scipy's thread pools otherwise compete for the cores
+    (``core.solvers._threads`` has the measurements).
 
     ``policy="deterministic"`` runs uncertainty-aware policy iteration (eq. 16); a return to
     an earlier policy (section 4), or 5 evaluations without a better start value, stops it
