@@ -253,6 +253,24 @@ class _Driver:
             self.callback(len(self.residuals), residual)
         return values, qu, residual
 
+    def qu_derivative(
+        self,
+        pi: NDArray[np.float64],
+        values: Values,
+        plus: NDArray[np.int64],
+        minus: NDArray[np.int64],
+        rows: NDArray[np.int64],
+    ) -> NDArray[np.float64]:
+        """``∂Q_u`` at ``rows`` along the moves of mass ``minus → plus``, shape ``(k, m)``.
+
+        From the evaluation's derivatives of Q and σQ²: ``δσ = δσ² / (2σ)``, taken as 0 where
+        σ = 0 (there σ is not differentiable).
+        """
+        dq, dvar_q = self.sensitivity(pi.ravel(), values, plus, minus, rows)
+        sigma = np.sqrt(values.var_q[rows])[:, None]
+        dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
+        return np.asarray(dq - self.xi * dsigma)
+
     def performance(self, pi: NDArray[np.float64], qu: NDArray[np.float64]) -> float:
         """The start value ``d0ᵀ Σ_a π Q_u`` that ranks candidate policies."""
         return float(self.start @ (pi * qu).sum(axis=1))
@@ -518,12 +536,7 @@ class _LinearModel:
         ref_of_row = ref[local_s]
         moving = self.rows != ref_of_row
         self.plus = self.rows[moving]
-        dq, dvar_q = driver.sensitivity(
-            pi.ravel(), values, self.plus, ref_of_row[moving], self.rows
-        )
-        sigma = np.sqrt(values.var_q[self.rows])[:, None]
-        dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
-        self.jac = dq - driver.xi * dsigma
+        self.jac = driver.qu_derivative(pi, values, self.plus, ref_of_row[moving], self.rows)
         self.qu = qu
         self.pi0 = pi.ravel().copy()
 
@@ -617,10 +630,7 @@ def _solve_indifference(
         """``∂f/∂x`` at the latest evaluation, from the evaluation's sensitivities."""
         pi, values = latest[0]
         rows = np.concatenate([rows_last, rows_free])
-        dq, dvar_q = driver.sensitivity(pi.ravel(), values, rows_free, rows_last, rows)
-        sigma = np.sqrt(values.var_q[rows])[:, None]
-        dsigma = np.divide(dvar_q, 2.0 * sigma, out=np.zeros_like(dvar_q), where=sigma > 0.0)
-        dqu = dq - driver.xi * dsigma
+        dqu = driver.qu_derivative(pi, values, rows_free, rows_last, rows)
         return np.asarray(dqu[: rows_last.size] - dqu[rows_last.size :])
 
     x = x0
