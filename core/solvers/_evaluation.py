@@ -176,15 +176,16 @@ def policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDA
     (``prep.inverse.dense``).
     """
     cache = prep.inverse
-    fresh = cache.pi is not None and cache.gamma == gamma and np.array_equal(cache.pi, pi)
-    if fresh and cache.w is not None:
-        return cache.w
-    cache.w = cache.pi = None  # freed before the next W is allocated
+    entry = cache.entry
+    if entry is not None and entry[1] == gamma and np.array_equal(entry[0], pi):
+        return entry[2]
+    # Drop the old W before the new one is allocated: one S×S inverse at a time.
+    cache.entry = entry = None
     w = _sparse_inverse(prep, pi, gamma) if not cache.dense else None
     if w is None:
         cache.dense = True
         w = _dense_inverse(prep, pi, gamma)
-    cache.pi, cache.gamma, cache.w = pi.copy(), gamma, w
+    cache.entry = (pi.copy(), gamma, w)
     return w
 
 

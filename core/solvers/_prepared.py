@@ -50,11 +50,13 @@ class InverseCache:
     sparse LU of this model's policy matrix filled in too much to beat LAPACK, so later
     inverses skip the attempt (the fill depends on the successor structure, which every
     policy of a solve shares up to the support of π).
+
+    Attributes:
+        entry: ``(π, γ, W)`` of the last inverse, or None.
+        dense: Whether the sparse LU was found to fill in too much.
     """
 
-    pi: NDArray[np.float64] | None = None
-    gamma: float = 0.0
-    w: NDArray[np.float64] | None = None
+    entry: tuple[NDArray[np.float64], float, NDArray[np.float64]] | None = None
     dense: bool = False
 
 
@@ -149,7 +151,7 @@ class Prepared:
     PR: Operator
     P2R: Operator
     warm: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    inverse: InverseCache = field(default_factory=lambda: InverseCache())
+    inverse: InverseCache = field(default_factory=InverseCache)
     factors: dict[str, Factorisation] = field(default_factory=dict)
 
     @cached_property
