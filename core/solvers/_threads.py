@@ -12,21 +12,30 @@ large dense inverse gains from a second thread (one full evaluation of a 4096-ce
 service's parallel job workers need.
 
 threadpoolctl sets the limit for the duration of the call and restores the libraries'
-settings after it; its controller, which finds the loaded libraries, is created once.
+settings after it; its controller, which finds the loaded libraries, is created once. Setting
+and restoring costs 30–60 µs, and on small problems the threads cost nothing: a scratch
+timing of deterministic solves of random MDPs (2 actions, both methods) found the solve
+25–57 µs faster without the limit up to 64 states (of 0.3–2.3 ms), and 0.1–1.4 ms slower from
+128 states on. Solves of at most ``_UNLIMITED_MAX_STATES`` states therefore run as they are
+(RiverSwim re-solved in the online loop of bench/table3.py, 5000 times).
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import ParamSpec, TypeVar
+from typing import Concatenate, ParamSpec, TypeVar
 
 from threadpoolctl import ThreadpoolController
+
+from core.estimate import Estimate
 
 __all__ = ["one_blas_thread"]
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
+
+_UNLIMITED_MAX_STATES = 64
 
 
 @functools.cache
@@ -34,12 +43,19 @@ def _controller() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-def one_blas_thread(func: Callable[_P, _R]) -> Callable[_P, _R]:
-    """Run ``func`` with every loaded BLAS library limited to one thread."""
+def one_blas_thread(
+    func: Callable[Concatenate[Estimate, _P], _R],
+) -> Callable[Concatenate[Estimate, _P], _R]:
+    """Run ``func(estimate, ...)`` with every loaded BLAS library limited to one thread.
+
+    Problems of at most ``_UNLIMITED_MAX_STATES`` states run without the limit.
+    """
 
     @functools.wraps(func)
-    def limited(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+    def limited(estimate: Estimate, /, *args: _P.args, **kwargs: _P.kwargs) -> _R:
+        if estimate.n_states <= _UNLIMITED_MAX_STATES:
+            return func(estimate, *args, **kwargs)
         with _controller().limit(limits=1, user_api="blas"):
-            return func(*args, **kwargs)
+            return func(estimate, *args, **kwargs)
 
     return limited
