@@ -191,8 +191,14 @@ class UncertaintyAgent:
     untried action in a visited state. The evaluation reported with each solve is the
     method's own (full for full-matrix UP, diagonal otherwise), as the agent only acts on π.
 
+    Warm start: full-matrix UP and DUIPI start policy iteration from the previous step's
+    policy (``initial_policy``), as an online implementation of Algorithms 1 and 2 would
+    carry its iterate from one step to the next; one observation seldom moves the fixed point
+    far. In the 5000-step RiverSwim loop of bench/table3.py (DUIPI) this took the
+    evaluations from 6.0 to 2.2 per step.
+
     ``max_iter`` caps the solver's outer iterations (None: the solver's default). The benches
-    cap DUIPI-QM's sweeps: started from Q = σQ = 0 at every step (the solver has no warm
+    cap DUIPI-QM's sweeps: started from Q = σQ = 0 at every step (DUIPI-QM has no warm
     start), it often enters a limit cycle in which the greedy action flips every sweep and
     the sweep residual never falls (seen on RiverSwim from step ~10 on). The solver stops
     cycles of period ≤ 8 as oscillating (with the cycle's best policy); longer or drifting
@@ -223,6 +229,7 @@ class UncertaintyAgent:
             noise_sd=_REWARD_NOISE * r_max, prior_mean=0.0, prior_sd=_REWARD_PRIOR_SD * r_max
         )
         self.greedy = np.zeros(n_states, dtype=np.int64)
+        self.policy: NDArray[np.float64] | None = None
         self.allowed = np.ones((n_states, n_actions), dtype=bool)
         self.report = "full" if method == "full" else "diagonal"
         self.n_not_converged = 0
@@ -247,7 +254,9 @@ class UncertaintyAgent:
             max_iter=self.max_iter,
             allowed=self.allowed,
             report_evaluation=self.report,
+            initial_policy=None if self.method == "diagonal-qm" else self.policy,
         )
+        self.policy = result.policy
         self.n_not_converged += not result.converged
         self.statuses[result.message.split(":")[0]] += 1
         self.greedy = np.asarray(result.policy).argmax(axis=1)

@@ -49,6 +49,12 @@ stochastic solves of small grid problems, ξ ∈ {−1, 0.5, 1, 2}, skipping tha
 changed no policy and saved 20 % of the evaluations; on the plant grid of
 bench/plant_grid.py, 12 of the full-matrix solve's 36).
 
+Warm start: a caller that re-solves a slightly changed model (the online loop of
+bench/_online.py, after every observation) can pass its last policy instead. Policy
+iteration then runs once, from that policy, under the same stopping, oscillation and mixing
+rules: a fixed point reached from there is a fixed point all the same, but which of several
+it is now depends on the caller's start rather than on the two-start rule.
+
 Residual of an iteration (reported, compared with ``tol``): the fixed-point violation
 ``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions, plus the linear
 solve's residual ``‖V − Π(r + γPV)‖∞``.
@@ -299,9 +305,10 @@ def run_joint(
     tol: float,
     max_iter: int,
     start: NDArray[np.float64],
-    first_qu: NDArray[np.float64],
+    first_qu: Callable[[], NDArray[np.float64]],
     callback: Callable[[int, float], None] | None,
     sensitivity: Sensitivity,
+    initial: NDArray[np.int64] | None = None,
 ) -> JointOutcome:
     """Run the joint iteration with one of the schedules described in the module docstring.
 
@@ -315,28 +322,26 @@ def run_joint(
         tol: Residual below which the iteration has converged.
         max_iter: Maximum number of policy evaluations.
         start: Shape ``(S,)``; start distribution, ranks candidate policies.
-        first_qu: Shape ``(S, A)``; ``Q_u`` after Algorithm 1's (or 2's) first backup, which
-            decides its second step; its greedy policy is the second policy-iteration start.
+        first_qu: Returns ``Q_u`` after Algorithm 1's (or 2's) first backup, shape
+            ``(S, A)``, which decides its second step; its greedy policy is the second
+            policy-iteration start. Called only where that start is needed.
         callback: Called as ``callback(iteration, residual)`` after every evaluation.
+        initial: Shape ``(S,)``; a caller's start action per state (a warm start, not for
+            the harmonic schedule): policy iteration runs once, from there, instead of from
+            the two default starts.
 
     Returns:
         The outcome.
     """
     driver = _Driver(evaluator, allowed, xi, max_iter, start, callback, sensitivity)
     if schedule == "harmonic":
-        return _harmonic(driver, tol, first_qu)
-    # Two starts (see the module docstring): the tie start of Algorithm 1 (every state on
-    # its lowest allowed action) and the greedy policy on Algorithm 1's first backup.
+        return _harmonic(driver, tol, first_qu())
     runs: list[_Run] = []
     try:
-        runs.append(_policy_iteration(driver, tol, greedy(np.zeros(allowed.shape), allowed)))
-        # At ξ = 0 the fixed point is the optimal policy of the mean model, unique under the
-        # tie rule, so a second start could only find it again. A stochastic solve whose tie
-        # start oscillates mixes from that start's cycle, which is where Algorithm 1's own
-        # path goes from the same start.
-        mixing = schedule == "fast" and runs[0].status != Status.CONVERGED
-        if xi != 0.0 and not mixing:
-            runs.append(_policy_iteration(driver, tol, greedy(first_qu, allowed), runs[0]))
+        if initial is not None:
+            runs.append(_policy_iteration(driver, tol, initial))
+        else:
+            runs.extend(_default_starts(driver, tol, schedule, first_qu))
     except _BudgetExhausted:
         return driver.best_outcome(Status.MAX_ITERATIONS)
     fixed = [run for run in runs if run.status == Status.CONVERGED]
@@ -351,6 +356,25 @@ def run_joint(
     if schedule == "deterministic":
         return driver.best_outcome(Status.OSCILLATING)
     return _mix(driver, tol, runs[0].cycle)
+
+
+def _default_starts(
+    driver: _Driver, tol: float, schedule: str, first_qu: Callable[[], NDArray[np.float64]]
+) -> list[_Run]:
+    """The two starts of the module docstring, run by policy iteration.
+
+    The tie start of Algorithm 1 (every state on its lowest allowed action), then the greedy
+    policy on Algorithm 1's first backup. At ξ = 0 the fixed point is the optimal policy of
+    the mean model, unique under the tie rule, so a second start could only find it again. A
+    stochastic solve whose tie start oscillates mixes from that start's cycle, which is where
+    Algorithm 1's own path goes from the same start.
+    """
+    allowed, xi = driver.allowed, driver.xi
+    runs = [_policy_iteration(driver, tol, greedy(np.zeros(allowed.shape), allowed))]
+    mixing = schedule == "fast" and runs[0].status != Status.CONVERGED
+    if xi != 0.0 and not mixing:
+        runs.append(_policy_iteration(driver, tol, greedy(first_qu(), allowed), runs[0]))
+    return runs
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,7 @@ from core.solvers._evaluation import (
     full_pair_variance,
     full_values,
 )
-from core.solvers._joint import run_joint
+from core.solvers._joint import greedy, run_joint
 from core.solvers._prepared import Prepared, prepare
 from core.solvers._qm import run_qm
 from core.solvers._results import Evaluation, SolveResult
@@ -119,7 +119,8 @@ def evaluate(
 ) -> Evaluation:
     """Q^π, σQ^π, V^π, σV^π and the start-state guarantee of a fixed stochastic policy.
 
-    Runs with one BLAS thread, as :func:`solve` does (``core.solvers._threads``).
+    Runs with one BLAS thread beyond 64 states, as :func:`solve` does
+    (``core.solvers._threads``).
 
     Args:
         estimate: The fitted model.
@@ -161,6 +162,7 @@ def solve(
     report_evaluation: Literal["auto", "full", "diagonal"] = "auto",
     callback: Callable[[int, float], None] | None = None,
     schedule: Literal["auto", "fast", "harmonic"] = "auto",
+    initial_policy: NDArray[np.float64] | None = None,
 ) -> SolveResult:
     """A certain-optimal policy (ξ > 0), the expectation-optimal one (ξ = 0) or an optimistic one.
 
@@ -171,9 +173,9 @@ def solve(
     construction, ``policy`` is ignored and reported as ``"deterministic"``; a limit cycle of
     its greedy policy stops it as oscillating with the cycle's best policy).
 
-    The solve runs with every BLAS library limited to one thread and restores their setting
-    afterwards: numpy's and scipy's thread pools otherwise compete for the cores
-    (``core.solvers._threads`` has the measurements).
+    Beyond 64 states the solve runs with every BLAS library limited to one thread and
+    restores their setting afterwards: numpy's and scipy's thread pools otherwise compete
+    for the cores (``core.solvers._threads`` has the measurements).
 
     ``policy="deterministic"`` runs uncertainty-aware policy iteration (eq. 16); a return to
     an earlier policy (section 4), or 5 evaluations without a better start value, stops it
@@ -205,6 +207,11 @@ def solve(
         callback: ``callback(iteration, residual)`` after every outer iteration; an
             exception it raises propagates (this is how a running solve is cancelled).
         schedule: ``"auto"``, ``"fast"`` or ``"harmonic"`` (stochastic policies only).
+        initial_policy: Shape ``(S, A)``; a warm start, typically the ``policy`` of an
+            earlier solve of a similar model. Policy iteration then starts once, from the
+            allowed action of largest probability in each state (lowest index on ties),
+            instead of from the two default starts (``core.solvers._joint``). Not for the
+            harmonic schedule or DUIPI-QM.
 
     Returns:
         The result; ``result.evaluation`` holds the guarantee of the returned policy.
@@ -228,7 +235,16 @@ def solve(
             f"method, got policy={policy!r} and method={method!r}"
         )
         raise SolverError(msg, argument="schedule", found=schedule)
+    if initial_policy is not None and (schedule == "harmonic" or method == "diagonal-qm"):
+        msg = (
+            "initial_policy applies to the fast and deterministic schedules of the full or "
+            f"diagonal method, got schedule={schedule!r} and method={method!r}"
+        )
+        raise SolverError(msg, argument="initial_policy", found=f"{schedule}/{method}")
     mask = resolve_allowed(estimate, allowed)
+    initial = None
+    if initial_policy is not None:
+        initial = greedy(check_policy(estimate, initial_policy, "initial_policy"), mask)
     d0 = resolve_start(estimate, start)
     if method == "full":
         check_full_size(estimate, "method='full'")
@@ -274,9 +290,10 @@ def solve(
         tol=tol,
         max_iter=budget,
         start=d0,
-        first_qu=_first_qu(prep, xi, gamma, inner),
+        first_qu=lambda: _first_qu(prep, xi, gamma, inner),
         callback=callback,
         sensitivity=sensitivity,
+        initial=initial,
     )
     own = _evaluation(prep, outcome.values, inner, d0)
     guarantee = own

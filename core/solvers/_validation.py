@@ -142,20 +142,25 @@ def resolve_start(estimate: Estimate, start: ArrayLike | None) -> NDArray[np.flo
     return d0
 
 
-def check_policy(estimate: Estimate, policy: ArrayLike) -> NDArray[np.float64]:
-    """A policy table: shape ``(S, A)``, finite, ≥ 0, rows summing to 1."""
+def check_policy(
+    estimate: Estimate, policy: ArrayLike, argument: str = "policy"
+) -> NDArray[np.float64]:
+    """A policy table: shape ``(S, A)``, finite, ≥ 0, rows summing to 1.
+
+    ``argument`` names the checked argument in the error (``policy``, ``initial_policy``).
+    """
     pi = np.asarray(policy, dtype=np.float64)
     expected = (estimate.n_states, estimate.n_actions)
     if pi.shape != expected:
-        msg = f"policy must have shape (S, A) = {expected!r}, got {pi.shape!r}"
-        raise SolverError(msg, argument="policy", expected=expected, found=pi.shape)
+        msg = f"{argument} must have shape (S, A) = {expected!r}, got {pi.shape!r}"
+        raise SolverError(msg, argument=argument, expected=expected, found=pi.shape)
     if not np.all(np.isfinite(pi)) or pi.min() < 0.0:
-        msg = f"policy must be finite and non-negative, found minimum {float(np.min(pi))!r}"
-        raise SolverError(msg, argument="policy", found=float(np.min(pi)))
+        msg = f"{argument} must be finite and non-negative, found minimum {float(np.min(pi))!r}"
+        raise SolverError(msg, argument=argument, found=float(np.min(pi)))
     sums = pi.sum(axis=1)
     bad = np.flatnonzero(np.abs(sums - 1.0) > _ROW_SUM_ATOL)
     if bad.size:
         s = int(bad[0])
-        msg = f"policy rows must sum to 1, row {s} sums to {float(sums[s])!r}"
-        raise SolverError(msg, argument="policy", found=float(sums[s]), state=s)
+        msg = f"{argument} rows must sum to 1, row {s} sums to {float(sums[s])!r}"
+        raise SolverError(msg, argument=argument, found=float(sums[s]), state=s)
     return pi

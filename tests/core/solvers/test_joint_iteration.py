@@ -113,6 +113,51 @@ def test_deterministic_policy_iteration_detects_oscillation_and_returns_the_best
     assert np.any((mixed.policy > 0) & (mixed.policy < 1))
 
 
+@pytest.mark.parametrize("policy", ["deterministic", "stochastic"])
+@pytest.mark.parametrize("method", ["full", "diagonal"])
+def test_a_warm_start_at_the_fixed_point_ends_after_one_evaluation(
+    method: str, policy: str
+) -> None:
+    cold_evaluations = []
+    for seed in range(6):
+        mdp = _mdp(seed)
+        kwargs = {"xi": -0.5, "gamma": 0.8, "method": method, "policy": policy}
+        cold = solve(mdp.estimate, **kwargs)
+        if not cold.converged or not set(np.unique(cold.policy)) <= {0.0, 1.0}:
+            continue  # an oscillation (DUIPI) or a mixed fixed point: tested below
+        warm = solve(mdp.estimate, initial_policy=cold.policy, **kwargs)
+        assert warm.converged
+        assert warm.nit == 1
+        np.testing.assert_array_equal(warm.policy, cold.policy)
+        np.testing.assert_allclose(warm.q_u, cold.q_u, atol=1e-12, rtol=0)
+        cold_evaluations.append(cold.nit)
+    assert len(cold_evaluations) >= 3
+    assert max(cold_evaluations) > 1
+
+
+def test_a_warm_start_decides_between_self_consistent_policies() -> None:
+    # Table 1 at ξ = −3 has two deterministic fixed points (see test_table1); a warm start
+    # at either one stays there, where the two default starts would pick one of them.
+    from tests.core.solvers._paper import GAMMA, table1_estimate
+
+    estimate = table1_estimate()
+    for start in (np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 1.0], [1.0, 0.0]])):
+        warm = solve(estimate, xi=-3.0, gamma=GAMMA, policy="deterministic", initial_policy=start)
+        assert warm.converged
+        assert warm.nit == 1
+        np.testing.assert_array_equal(warm.policy, start)
+
+
+def test_a_warm_start_from_a_mixed_policy_mixes_again_to_the_same_point() -> None:
+    mdp, _ = _oscillating_case()
+    cold = solve(mdp.estimate, xi=2.0, gamma=0.8)
+    assert np.any((cold.policy > 0) & (cold.policy < 1))
+    # Its start is the mixed policy's largest-probability action per state.
+    warm = solve(mdp.estimate, xi=2.0, gamma=0.8, initial_policy=cold.policy)
+    assert warm.converged, warm.message
+    np.testing.assert_allclose(warm.policy, cold.policy, atol=1e-7)
+
+
 def _values(q: np.ndarray) -> Values:
     """Made-up evaluation values with ``Q = q`` ``(S, 2)``, V its row maxima, no variance."""
     flat = q.ravel()
@@ -132,7 +177,7 @@ def _deterministic_run(
         tol=1e-9,
         max_iter=1000,
         start=np.full(n_states, 1.0 / n_states),
-        first_qu=first_qu,
+        first_qu=lambda: first_qu,
         callback=None,
         sensitivity=lambda *args: pytest.fail("deterministic runs need no derivatives"),
     )

@@ -71,6 +71,24 @@ def _raises(msg: str):
             "start must be finite and non-negative, found minimum -0.5",
         ),
         ({"start": np.array([0.5, 0.25, 0.125])}, "start must sum to 1, got a sum of 0.875"),
+        (
+            {"initial_policy": np.ones((2, 2)) / 2},
+            "initial_policy must have shape (S, A) = (3, 2), got (2, 2)",
+        ),
+        (
+            {"initial_policy": np.array([[1.0, 0.0], [0.5, 0.6], [0.0, 1.0]])},
+            "initial_policy rows must sum to 1, row 1 sums to 1.1",
+        ),
+        (
+            {"initial_policy": np.full((3, 2), 0.5), "schedule": "harmonic"},
+            "initial_policy applies to the fast and deterministic schedules of the full or "
+            "diagonal method, got schedule='harmonic' and method='full'",
+        ),
+        (
+            {"initial_policy": np.full((3, 2), 0.5), "method": "diagonal-qm"},
+            "initial_policy applies to the fast and deterministic schedules of the full or "
+            "diagonal method, got schedule='auto' and method='diagonal-qm'",
+        ),
     ],
 )
 def test_solve_rejects_bad_arguments(kwargs: dict, msg: str) -> None:
