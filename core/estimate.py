@@ -15,6 +15,7 @@ independent per (s, a, s') with variance ``var_r`` and independent of P.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,21 +28,55 @@ __all__ = ["Estimate", "SparseRankOne"]
 class SparseRankOne:
     """A matrix ``sparse + outer(row_weight, col_support)`` of shape ``(n_rows, n_cols)``.
 
+    The sparse part is held as canonical CSR arrays (column indices sorted and unique within
+    each row); the scipy array :attr:`sparse` is built from them on first use. Deterministic
+    solves of small models never need it, and building the four operators' scipy arrays
+    had been a third of a fit in the online RiverSwim loop of bench/table3.py (177 µs,
+    121 µs without).
+
     Attributes:
-        sparse: The sparse part, a CSR array of shape ``(n_rows, n_cols)``.
+        data: Shape ``(nnz,)``; stored entries of the sparse part.
+        indices: Shape ``(nnz,)``; their columns.
+        indptr: Shape ``(n_rows + 1,)``; row ``r``'s entries are ``indptr[r]:indptr[r+1]``.
         row_weight: Shape ``(n_rows,)``; weight of the rank-one part in each row.
         col_support: Shape ``(n_cols,)``, 0/1; the columns the rank-one part covers.
     """
 
-    sparse: sp.csr_array
+    data: NDArray[np.float64]
+    indices: NDArray[np.int64]
+    indptr: NDArray[np.int64]
     row_weight: NDArray[np.float64]
     col_support: NDArray[np.float64]
+
+    @classmethod
+    def from_sparse(
+        cls, sparse: sp.csr_array, row_weight: NDArray[np.float64], col_support: NDArray[np.float64]
+    ) -> SparseRankOne:
+        """The operator with sparse part ``sparse`` (copied and made canonical)."""
+        csr = sp.csr_array(sparse).copy()  # sum_duplicates works in place
+        csr.sum_duplicates()
+        return cls(
+            np.asarray(csr.data, dtype=np.float64),
+            np.asarray(csr.indices, dtype=np.int64),
+            np.asarray(csr.indptr, dtype=np.int64),
+            np.asarray(row_weight, dtype=np.float64),
+            np.asarray(col_support, dtype=np.float64),
+        )
 
     @property
     def shape(self) -> tuple[int, int]:
         """``(n_rows, n_cols)``."""
-        n_rows, n_cols = self.sparse.shape
-        return int(n_rows), int(n_cols)
+        return int(self.row_weight.size), int(self.col_support.size)
+
+    @property
+    def entry_rows(self) -> NDArray[np.int64]:
+        """Row of every stored entry, shape ``(nnz,)``."""
+        return np.repeat(np.arange(self.indptr.size - 1, dtype=np.int64), np.diff(self.indptr))
+
+    @cached_property
+    def sparse(self) -> sp.csr_array:
+        """The sparse part as a scipy CSR array of shape ``(n_rows, n_cols)``."""
+        return sp.csr_array((self.data, self.indices, self.indptr), shape=self.shape)
 
     def matvec(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``M @ x`` for ``x`` of shape ``(n_cols,)`` or ``(n_cols, k)``."""
@@ -52,7 +87,9 @@ class SparseRankOne:
 
     def toarray(self) -> NDArray[np.float64]:
         """The dense matrix (tests and small problems only)."""
-        return np.asarray(self.sparse.toarray()) + np.outer(self.row_weight, self.col_support)
+        out = np.zeros(self.shape)
+        out[self.entry_rows, self.indices] = self.data
+        return out + np.outer(self.row_weight, self.col_support)
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,7 +171,7 @@ class Estimate:
         ones = np.ones(n_cols)
 
         def op(m: NDArray[np.float64]) -> SparseRankOne:
-            return SparseRankOne(sp.csr_array(m), zeros, ones)
+            return SparseRankOne.from_sparse(sp.csr_array(m), zeros, ones)
 
         return cls(
             n_states=n_states,

@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from core.counts import TransitionCounts
@@ -441,12 +440,22 @@ class _Layout:
         indices[loop_pos] = loop_rows // counts.n_actions
         return cls(indptr, indices, kept, kept_pos, loop_pos)
 
-    def csr(self, kept_values: NDArray[np.float64], loop_value: float, n_cols: int) -> sp.csr_array:
-        """The CSR array with ``kept_values`` at kept entries and ``loop_value`` at loops."""
+    def operator(
+        self,
+        kept_values: NDArray[np.float64],
+        loop_value: float,
+        row_weight: NDArray[np.float64],
+        col_support: NDArray[np.float64],
+    ) -> SparseRankOne:
+        """The operator with ``kept_values`` at kept entries and ``loop_value`` at loops.
+
+        The layout is canonical CSR: the counts' columns are sorted and unique per row, and
+        a self-loop row has its one entry.
+        """
         data = np.empty(self.indices.size)
         data[self.kept_pos] = kept_values
         data[self.loop_pos] = loop_value
-        return sp.csr_array((data, self.indices, self.indptr), shape=(self.indptr.size - 1, n_cols))
+        return SparseRankOne(data, self.indices, self.indptr, row_weight, col_support)
 
 
 def fit(counts: TransitionCounts, transitions: TransitionModel, rewards: RewardModel) -> Estimate:
@@ -474,7 +483,6 @@ def fit(counts: TransitionCounts, transitions: TransitionModel, rewards: RewardM
     counts.require_data()
     support = successor_support(counts)
     n_support = float(support.sum())
-    n_cols = counts.n_states + 1
     rw = reward_posterior(counts, rewards)
     row = _transition_rows(counts, transitions, n_support)
     layout = _Layout.build(counts, row.loop)
@@ -489,10 +497,10 @@ def fit(counts: TransitionCounts, transitions: TransitionModel, rewards: RewardM
     # Rank-one part: the value at an unobserved successor (w, w·r_bg, w², w²·r_bg); sparse
     # part: the full value at an observed successor minus that background; self-loops: 1, r_bg.
     w2 = row.weight**2
-    p_op = SparseRankOne(layout.csr(p - w, 1.0, n_cols), row.weight.copy(), support)
-    pr_op = SparseRankOne(layout.csr(p * r - w * r_bg, r_bg, n_cols), row.weight * r_bg, support)
-    p2_op = SparseRankOne(layout.csr(p * p - w * w, 1.0, n_cols), w2, support)
-    p2r_op = SparseRankOne(layout.csr(p * p * r - w * w * r_bg, r_bg, n_cols), w2 * r_bg, support)
+    p_op = layout.operator(p - w, 1.0, row.weight.copy(), support)
+    pr_op = layout.operator(p * r - w * r_bg, r_bg, row.weight * r_bg, support)
+    p2_op = layout.operator(p * p - w * w, 1.0, w2, support)
+    p2r_op = layout.operator(p * p * r - w * w * r_bg, r_bg, w2 * r_bg, support)
 
     # Unobserved successors in each row's support: K minus the observed ones (every observed
     # successor lies in the support; the terminal state only when some transition ended).

@@ -28,6 +28,16 @@ def test_counts_group_transitions_by_state_action_and_successor() -> None:
     assert c.n_transitions == 4
 
 
+def test_row_maps_are_computed_once_and_read_only() -> None:
+    c = _example()
+    np.testing.assert_array_equal(c.rows(), [1, 1, 2])
+    np.testing.assert_array_equal(c.pair_counts(), [0, 3, 1, 0])
+    assert c.rows() is c.rows()
+    for cached in (c.rows(), c.pair_counts()):
+        with pytest.raises(ValueError, match="read-only"):
+            cached[0] = 7
+
+
 def test_counts_of_chunks_add_up_to_counts_of_the_whole() -> None:
     rng = np.random.default_rng(0)
     n = 1000

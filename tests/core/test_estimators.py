@@ -4,6 +4,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -105,6 +106,8 @@ def _assert_invariants(est: Estimate) -> None:
     for name, op in _operators(est).items():
         for part in (op.sparse.data, op.row_weight, op.col_support):
             assert np.all(np.isfinite(part)), name
+        # The solvers rely on a canonical layout (sorted, no repeated column in a row).
+        assert op.sparse.has_canonical_format, name
     for name, values in _reductions(est).items():
         assert np.all(np.isfinite(values)), name
     p = est.P.toarray()
@@ -385,3 +388,20 @@ def test_fit_refuses_models_that_are_not_estimator_choices() -> None:
     )
     with pytest.raises(TypeError, match=f"^{re.escape(message)}$"):
         fit(counts, DirichletTransitions(), DirichletTransitions())  # type: ignore[arg-type]
+
+
+def test_an_operator_from_any_csr_array_is_canonical_and_keeps_its_matrix() -> None:
+    # Unsorted columns and a repeated entry (row 0, column 2 twice).
+    sparse = sp.csr_array(
+        (np.array([0.5, 0.25, 0.25, 1.0]), np.array([2, 0, 2, 1]), np.array([0, 3, 4])),
+        shape=(2, 3),
+    )
+    weight, support = np.array([0.1, 0.0]), np.array([1.0, 1.0, 0.0])
+    op = SparseRankOne.from_sparse(sparse, weight, support)
+    assert op.sparse.has_canonical_format
+    np.testing.assert_array_equal(op.indices, [0, 2, 1])
+    dense = np.array([[0.25, 0.0, 0.75], [0.0, 1.0, 0.0]]) + np.outer(weight, support)
+    np.testing.assert_array_equal(op.toarray(), dense)
+    x = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(op.matvec(x), dense @ x, rtol=1e-15)
+    assert sparse.indices.tolist() == [2, 0, 2, 1]  # the argument is left as it was

@@ -30,7 +30,7 @@ class DenseMDP:
 def _op(x: NDArray[np.float64], w: NDArray[np.float64], c: NDArray[np.float64]) -> SparseRankOne:
     rest = x - np.outer(w, c)
     rest[np.abs(rest) < 1e-15] = 0.0
-    return SparseRankOne(sp.csr_array(rest), w.copy(), c.copy())
+    return SparseRankOne.from_sparse(sp.csr_array(rest), w.copy(), c.copy())
 
 
 def from_counts(

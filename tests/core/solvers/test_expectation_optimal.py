@@ -82,7 +82,7 @@ def _twin_actions(est: Estimate) -> Estimate:
         return np.repeat(x, 2, axis=0)
 
     def op(o: SparseRankOne) -> SparseRankOne:
-        return SparseRankOne(
+        return SparseRankOne.from_sparse(
             sp.csr_array(twice(o.sparse.toarray())), twice(o.row_weight), o.col_support
         )
 
