@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
@@ -63,6 +64,8 @@ _SPARSE_INVERSE_MAX_FILL = 0.05
 ITERATIVE_MIN_STATES = 20_000
 _COLUMNS_RTOL = 1e-9
 
+_gesv = scipy.linalg.lapack.dgesv
+
 
 @dataclass(frozen=True, eq=False)
 class Values:
@@ -91,7 +94,7 @@ def _backup(
     """Q = r + γ P V, the terminal-extended V, and the evaluation residual."""
     v_ext = prep.extend(v)
     q = prep.estimate.r_mean + gamma * prep.P.matvec(v_ext)
-    residual = float(np.max(np.abs(v - prep.per_state(pi * q)), initial=0.0))
+    residual = float(np.abs(v - prep.per_state(pi * q)).max())
     return q, v_ext, residual
 
 
@@ -352,8 +355,15 @@ def _solve_direct(
     """
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
-        a_mat = np.eye(s) - factor * prep.dense_policy_matrix(op, weight)
-        return np.asarray(np.linalg.solve(a_mat, rhs))
+        a_mat = prep.identity - factor * prep.dense_policy_matrix(op, weight)
+        # LAPACK's gesv directly: numpy.linalg.solve's checks and wrapping cost 4 µs more per
+        # call, and a DUIPI evaluation at RiverSwim's size (~40 µs) makes two. The matrix is
+        # strictly diagonally dominant (I − γ·substochastic), so it is never singular.
+        _, _, solution, info = _gesv(a_mat, rhs)
+        if info != 0:
+            msg = f"LAPACK gesv failed on a policy system (info = {info})"
+            raise RuntimeError(msg)
+        return np.asarray(solution, dtype=np.float64)
     cached = prep.factors.get(name)
     if (
         cached is None
@@ -458,12 +468,13 @@ def diagonal_values(
     if not need_sigma:
         return Values(q, np.zeros_like(q), v, np.zeros_like(v), 0.0, residual)
     u = diagonal_pair_variance(prep, v_ext, gamma)
+    pi2 = pi**2
     var_v = _solve_policy_system(
         prep,
         prep.P2,
-        pi**2,
+        pi2,
         gamma**2,
-        prep.per_state(pi**2 * u),
+        prep.per_state(pi2 * u),
         name="variance",
         tol=tol,
         sqrt_accuracy=True,

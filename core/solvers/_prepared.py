@@ -82,23 +82,28 @@ class Operator:
     """A :class:`SparseRankOne` split for policy weighting (internal).
 
     Attributes:
+        source: The operator itself (its scipy array :attr:`sparse` is built on first use).
         data: Shape ``(nnz,)``; stored entries of the sparse part.
         col: Shape ``(nnz,)``; their successor columns in ``[0, S]``.
         entry_row: Shape ``(nnz,)``; their rows ``s*A + a``.
-        sparse: The original CSR part, shape ``(n, S+1)``.
         row_weight: Shape ``(n,)``; the rank-one part's row weights.
         col_support: Shape ``(S+1,)``; the rank-one part's columns.
         dense: The whole matrix ``(n, S+1)`` (sparse part plus rank one) when it has at most
             ``_DENSE_OPERATOR_MAX_ENTRIES`` entries, else None.
     """
 
+    source: SparseRankOne
     data: NDArray[np.float64]
     col: NDArray[np.int64]
     entry_row: NDArray[np.int64]
-    sparse: sp.csr_array
     row_weight: NDArray[np.float64]
     col_support: NDArray[np.float64]
     dense: NDArray[np.float64] | None
+
+    @property
+    def sparse(self) -> sp.csr_array:
+        """The sparse part, a CSR array of shape ``(n, S+1)``."""
+        return self.source.sparse
 
     def matvec(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """``M @ x`` for ``x`` of shape ``(S+1,)`` or ``(S+1, k)``."""
@@ -168,6 +173,13 @@ class Prepared:
         sub = sp.csr_array((op.data[keep], (local.ravel(), op.col[keep])), shape=(rows.size, s))
         return rows.astype(np.int64), sub
 
+    @cached_property
+    def identity(self) -> NDArray[np.float64]:
+        """The ``(S, S)`` identity of the dense policy systems (read-only)."""
+        eye = np.eye(self.n_states)
+        eye.flags.writeable = False
+        return eye
+
     def extend(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Append the terminal state's 0 to a value vector, ``(S,) -> (S+1,)``."""
         out = np.zeros(self.n_states + 1)
@@ -225,25 +237,19 @@ class Prepared:
         return sparse, self.per_state(weight * op.row_weight), op.col_support[:s].copy()
 
 
-def _operator(op: SparseRankOne) -> Operator:
-    csr = op.sparse
-    if not (isinstance(csr, sp.csr_array) and csr.has_canonical_format):
-        csr = sp.csr_array(csr)
-        csr.sum_duplicates()
-    indptr = np.asarray(csr.indptr, dtype=np.int64)
-    entry_row = np.repeat(np.arange(indptr.size - 1, dtype=np.int64), indptr[1:] - indptr[:-1])
-    row_weight = np.asarray(op.row_weight, dtype=np.float64)
-    col_support = np.asarray(op.col_support, dtype=np.float64)
+def _operator(op: SparseRankOne, entry_row: NDArray[np.int64]) -> Operator:
+    n_rows, n_cols = op.shape
     dense = None
-    if csr.shape[0] * csr.shape[1] <= _DENSE_OPERATOR_MAX_ENTRIES:
-        dense = csr.toarray() + np.outer(row_weight, col_support)
+    if n_rows * n_cols <= _DENSE_OPERATOR_MAX_ENTRIES:
+        dense = np.outer(op.row_weight, op.col_support)
+        dense[entry_row, op.indices] += op.data  # canonical CSR: no repeated entry
     return Operator(
-        data=np.asarray(csr.data, dtype=np.float64),
-        col=np.asarray(csr.indices, dtype=np.int64),
+        source=op,
+        data=op.data,
+        col=op.indices,
         entry_row=entry_row,
-        sparse=csr,
-        row_weight=row_weight,
-        col_support=col_support,
+        row_weight=op.row_weight,
+        col_support=op.col_support,
         dense=dense,
     )
 
@@ -251,14 +257,19 @@ def _operator(op: SparseRankOne) -> Operator:
 def prepare(estimate: Estimate) -> Prepared:
     """Derive the per-solve structures of ``estimate`` (O(nnz + S·A))."""
     n_actions = estimate.n_actions
-    p_op = _operator(estimate.P)
+    # A fit's four operators share one CSR layout (core.estimators), hence one entry → row map.
+    p_rows = estimate.P.entry_rows
+
+    def operator(op: SparseRankOne) -> Operator:
+        return _operator(op, p_rows if op.indptr is estimate.P.indptr else op.entry_rows)
+
     return Prepared(
         estimate=estimate,
         n_states=estimate.n_states,
         n_actions=n_actions,
         state_of_row=np.arange(estimate.n_pairs, dtype=np.int64) // n_actions,
-        P=p_op,
-        P2=_operator(estimate.P2),
-        PR=_operator(estimate.PR),
-        P2R=_operator(estimate.P2R),
+        P=operator(estimate.P),
+        P2=operator(estimate.P2),
+        PR=operator(estimate.PR),
+        P2R=operator(estimate.P2R),
     )

@@ -6,7 +6,7 @@ or cached by the service cannot be changed under its readers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -16,8 +16,7 @@ __all__ = ["Evaluation", "SolveResult"]
 
 
 def _freeze(obj: object) -> None:
-    for f in fields(obj):  # type: ignore[arg-type]
-        value = getattr(obj, f.name)
+    for value in vars(obj).values():
         if isinstance(value, np.ndarray):
             value.setflags(write=False)
 
