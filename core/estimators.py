@@ -424,6 +424,12 @@ class _Layout:
 
     @classmethod
     def build(cls, counts: TransitionCounts, loop: NDArray[np.bool_]) -> _Layout:
+        if not loop.any():
+            # No self-loop row (always so under a Dirichlet prior with α > 0): the counts'
+            # own layout, shared.
+            every = np.arange(counts.nnz, dtype=np.int64)
+            kept_all = np.ones(counts.nnz, dtype=bool)
+            return cls(counts.indptr, counts.indices, kept_all, every, np.zeros(0, np.int64))
         rows = counts.rows()
         kept = ~loop[rows]
         row_len = np.diff(counts.indptr)

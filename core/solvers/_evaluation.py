@@ -98,11 +98,13 @@ def _backup(
     return q, v_ext, residual
 
 
-def _second_moment(prep: Prepared, v_ext: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
-    """``Σ_k p_k d_k²`` per row, with ``d = R + γV``."""
+def _second_moment(
+    prep: Prepared, v_ext: NDArray[np.float64], v2_ext: NDArray[np.float64], gamma: float
+) -> NDArray[np.float64]:
+    """``Σ_k p_k d_k²`` per row, with ``d = R + γV`` (``v2_ext`` is ``v_ext²``)."""
     est = prep.estimate
     return np.asarray(
-        est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v_ext**2)
+        est.r2_mean + 2.0 * gamma * prep.PR.matvec(v_ext) + gamma**2 * prep.P.matvec(v2_ext)
     )
 
 
@@ -115,7 +117,7 @@ def full_pair_variance(
     ulps negative, which would poison the square roots downstream, hence the clip at 0.
     """
     est = prep.estimate
-    spread = est.cov_scale * (_second_moment(prep, v_ext, gamma) - q**2)
+    spread = est.cov_scale * (_second_moment(prep, v_ext, v_ext**2, gamma) - q**2)
     return np.asarray(np.maximum(spread, 0.0) + est.p2_var_r)
 
 
@@ -128,8 +130,9 @@ def diagonal_pair_variance(
     :func:`full_pair_variance`.
     """
     est = prep.estimate
-    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v_ext**2)
-    spread = est.cov_scale * (_second_moment(prep, v_ext, gamma) - p2d2)
+    v2_ext = v_ext**2
+    p2d2 = est.p2r2 + 2.0 * gamma * prep.P2R.matvec(v_ext) + gamma**2 * prep.P2.matvec(v2_ext)
+    spread = est.cov_scale * (_second_moment(prep, v_ext, v2_ext, gamma) - p2d2)
     return np.asarray(np.maximum(spread, 0.0) + est.p2_var_r)
 
 

@@ -180,7 +180,7 @@ def fixed_point_residual(
     """``max_s (max_a Q_u(s,a) − min_{a: π(s,a)>0} Q_u(s,a))`` over allowed actions."""
     best = np.where(allowed, qu, -np.inf).max(axis=1)
     worst_used = np.where(pi > 0.0, qu, np.inf).min(axis=1)
-    return float(np.max(best - worst_used, initial=0.0))
+    return max(float((best - worst_used).max()), 0.0)
 
 
 def _one_hot(idx: NDArray[np.int64], n_actions: int) -> NDArray[np.float64]:
