@@ -191,11 +191,15 @@ class UncertaintyAgent:
     untried action in a visited state. The evaluation reported with each solve is the
     method's own (full for full-matrix UP, diagonal otherwise), as the agent only acts on π.
 
-    Warm start: full-matrix UP and DUIPI start policy iteration from the previous step's
-    policy (``initial_policy``), as an online implementation of Algorithms 1 and 2 would
-    carry its iterate from one step to the next; one observation seldom moves the fixed point
-    far. In the 5000-step RiverSwim loop of bench/table3.py (DUIPI) this took the
-    evaluations from 6.0 to 2.2 per step.
+    Warm start: DUIPI starts policy iteration from the previous step's policy
+    (``initial_policy``), as an online implementation of Algorithm 2 would carry its iterate
+    from one step to the next. In the 5000-step RiverSwim loop of bench/table3.py this took
+    the evaluations from 6.0 to 2.2 per step, and it moved no mean reward beyond its s.e.
+    (measured on trials 0–15 of RiverSwim and 0–11 of Trap, with and without). Full-matrix
+    UP does not warm start: there the previous step's policy is often itself a fixed point,
+    a poor optimistic one that the warm start keeps, where the two default starts pick the
+    one with the larger start value. On Trap, trials 0–23, the mean reward fell from
+    412 ± 23 to 212 ± 43 with it.
 
     ``max_iter`` caps the solver's outer iterations (None: the solver's default). The benches
     cap DUIPI-QM's sweeps: started from Q = σQ = 0 at every step (DUIPI-QM has no warm
@@ -254,7 +258,7 @@ class UncertaintyAgent:
             max_iter=self.max_iter,
             allowed=self.allowed,
             report_evaluation=self.report,
-            initial_policy=None if self.method == "diagonal-qm" else self.policy,
+            initial_policy=self.policy if self.method == "diagonal" else None,
         )
         self.policy = result.policy
         self.n_not_converged += not result.converged
