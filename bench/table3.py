@@ -4,8 +4,9 @@ One trial per method of the Table 2 loop (``_online.py``: re-fit and re-solve af
 observation, γ = 0.95, the Table 2 parameters), timed end to end (wall and process CPU time; the
 machine is shared, so CPU time is the steadier figure), beside the paper's Table 3
 (one core of a Core 2 Quad Q9550) and our targets. R-Max and MBIE-EB are printed as the
-baseline of the same loop without uncertainty propagation. ``--profile METHOD`` prints the
-top of a cProfile of that method's run (where the time goes).
+baseline of the same loop without uncertainty propagation. ``--repeats N`` runs the same
+trial N times and shows the fastest (the shared machine's noise only ever adds time).
+``--profile METHOD`` prints the top of a cProfile of that method's run (where the time goes).
 
 Run from the repository root::
 
@@ -40,7 +41,12 @@ def _params(method: str, qm_max_sweeps: int) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--steps", type=int, default=5000)
-    ap.add_argument("--repeats", type=int, default=1, help="trials per method (best is shown)")
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="runs of the same trial per method (the fastest by CPU time is shown)",
+    )
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument(
         "--qm-max-sweeps", type=int, default=500, help="cap on DUIPI-QM sweeps per solve"
@@ -58,8 +64,8 @@ def main() -> None:
         params = _params(method, args.qm_max_sweeps)
         spec = AgentSpec(LABELS[method], method, params)
         runs = [
-            run_trial("riverswim", spec, steps=args.steps, gamma=GAMMA, seed=args.seed, trial=i)
-            for i in range(args.repeats)
+            run_trial("riverswim", spec, steps=args.steps, gamma=GAMMA, seed=args.seed, trial=0)
+            for _ in range(args.repeats)
         ]
         best = min(runs, key=lambda r: r.cpu_seconds)
         par = ", ".join(f"{k}={v:g}" for k, v in params.items())
