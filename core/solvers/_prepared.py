@@ -79,30 +79,42 @@ class Factorisation:
 
 @dataclass(frozen=True, eq=False)
 class Operator:
-    """A :class:`SparseRankOne` split for policy weighting (internal).
+    """A :class:`SparseRankOne` with what policy weighting needs of it (internal).
 
     Attributes:
-        source: The operator itself (its scipy array :attr:`sparse` is built on first use).
-        data: Shape ``(nnz,)``; stored entries of the sparse part.
-        col: Shape ``(nnz,)``; their successor columns in ``[0, S]``.
-        entry_row: Shape ``(nnz,)``; their rows ``s*A + a``.
-        row_weight: Shape ``(n,)``; the rank-one part's row weights.
-        col_support: Shape ``(S+1,)``; the rank-one part's columns.
+        source: The operator itself.
+        entry_row: Shape ``(nnz,)``; the row ``s*A + a`` of each stored entry.
         dense: The whole matrix ``(n, S+1)`` (sparse part plus rank one) when it has at most
             ``_DENSE_OPERATOR_MAX_ENTRIES`` entries, else None.
     """
 
     source: SparseRankOne
-    data: NDArray[np.float64]
-    col: NDArray[np.int64]
     entry_row: NDArray[np.int64]
-    row_weight: NDArray[np.float64]
-    col_support: NDArray[np.float64]
     dense: NDArray[np.float64] | None
 
     @property
+    def data(self) -> NDArray[np.float64]:
+        """Shape ``(nnz,)``; stored entries of the sparse part."""
+        return self.source.data
+
+    @property
+    def col(self) -> NDArray[np.int64]:
+        """Shape ``(nnz,)``; their successor columns in ``[0, S]``."""
+        return self.source.indices
+
+    @property
+    def row_weight(self) -> NDArray[np.float64]:
+        """Shape ``(n,)``; the rank-one part's row weights."""
+        return self.source.row_weight
+
+    @property
+    def col_support(self) -> NDArray[np.float64]:
+        """Shape ``(S+1,)``; the rank-one part's columns."""
+        return self.source.col_support
+
+    @property
     def sparse(self) -> sp.csr_array:
-        """The sparse part, a CSR array of shape ``(n, S+1)``."""
+        """The sparse part, a CSR array of shape ``(n, S+1)`` (built on first use)."""
         return self.source.sparse
 
     def matvec(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -243,15 +255,7 @@ def _operator(op: SparseRankOne, entry_row: NDArray[np.int64]) -> Operator:
     if n_rows * n_cols <= _DENSE_OPERATOR_MAX_ENTRIES:
         dense = np.outer(op.row_weight, op.col_support)
         dense[entry_row, op.indices] += op.data  # canonical CSR: no repeated entry
-    return Operator(
-        source=op,
-        data=op.data,
-        col=op.indices,
-        entry_row=entry_row,
-        row_weight=op.row_weight,
-        col_support=op.col_support,
-        dense=dense,
-    )
+    return Operator(source=op, entry_row=entry_row, dense=dense)
 
 
 def prepare(estimate: Estimate) -> Prepared:
