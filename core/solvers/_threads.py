@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import Concatenate, ParamSpec, TypeVar
+from typing import ParamSpec, TypeVar
 
 from threadpoolctl import ThreadpoolController
 
@@ -43,19 +43,19 @@ def _controller() -> ThreadpoolController:
     return ThreadpoolController()
 
 
-def one_blas_thread(
-    func: Callable[Concatenate[Estimate, _P], _R],
-) -> Callable[Concatenate[Estimate, _P], _R]:
+def one_blas_thread(func: Callable[_P, _R]) -> Callable[_P, _R]:
     """Run ``func(estimate, ...)`` with every loaded BLAS library limited to one thread.
 
-    Problems of at most ``_UNLIMITED_MAX_STATES`` states run without the limit.
+    Problems of at most ``_UNLIMITED_MAX_STATES`` states run without the limit. The estimate
+    is the first argument, given by position or as ``estimate=``.
     """
 
     @functools.wraps(func)
-    def limited(estimate: Estimate, /, *args: _P.args, **kwargs: _P.kwargs) -> _R:
-        if estimate.n_states <= _UNLIMITED_MAX_STATES:
-            return func(estimate, *args, **kwargs)
+    def limited(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        estimate = args[0] if args else kwargs["estimate"]
+        if isinstance(estimate, Estimate) and estimate.n_states <= _UNLIMITED_MAX_STATES:
+            return func(*args, **kwargs)
         with _controller().limit(limits=1, user_api="blas"):
-            return func(estimate, *args, **kwargs)
+            return func(*args, **kwargs)
 
     return limited

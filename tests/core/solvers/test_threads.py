@@ -49,6 +49,24 @@ def test_a_small_solve_leaves_the_blas_setting_alone() -> None:
     assert after == before
 
 
+def test_the_estimate_may_be_passed_by_keyword() -> None:
+    mdp = random_mdp(np.random.default_rng(2), _LIMITED_STATES, 2, alpha=0.5, max_count=4)
+    inside: list[list[int]] = []
+    with threadpool_limits(limits=2, user_api="blas"):
+        result = solve(
+            estimate=mdp.estimate,
+            xi=1.0,
+            gamma=0.9,
+            method="diagonal",
+            callback=lambda i, r: inside.append(_blas_threads()),
+        )
+    assert result.converged
+    assert inside
+    assert all(set(threads) == {1} for threads in inside)
+    evaluation = evaluate(estimate=mdp.estimate, policy=result.policy, gamma=0.9)
+    np.testing.assert_allclose(evaluation.q, result.evaluation.q, rtol=1e-12)
+
+
 def test_an_evaluation_restores_the_blas_setting() -> None:
     mdp = random_mdp(np.random.default_rng(1), _LIMITED_STATES, 2, alpha=0.5, max_count=4)
     with threadpool_limits(limits=2, user_api="blas"):
