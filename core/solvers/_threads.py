@@ -1,4 +1,4 @@
-"""Solves run with one BLAS thread.
+"""Solves beyond 64 states run with one BLAS thread.
 
 numpy and scipy each ship their own OpenBLAS, and each starts a pool of busy-waiting threads
 (one per core by default). A solve makes many BLAS calls of moderate size (Newton systems of
@@ -16,8 +16,10 @@ settings after it; its controller, which finds the loaded libraries, is created 
 and restoring costs 30–60 µs, and on small problems the threads cost nothing: a scratch
 timing of deterministic solves of random MDPs (2 actions, both methods) found the solve
 25–57 µs faster without the limit up to 64 states (of 0.3–2.3 ms), and 0.1–1.4 ms slower from
-128 states on. Solves of at most ``_UNLIMITED_MAX_STATES`` states therefore run as they are
-(RiverSwim re-solved in the online loop of bench/table3.py, 5000 times).
+128 states on; two processes in parallel (stochastic full-matrix solves of 16–64 states) used
+no more CPU time per solve without it. Solves of at most ``_UNLIMITED_MAX_STATES`` states
+therefore run as they are (RiverSwim re-solved in the online loop of bench/table3.py, 5000
+times).
 """
 
 from __future__ import annotations
