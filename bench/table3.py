@@ -27,9 +27,10 @@ from bench._common import print_environment
 from bench._online import AgentSpec, run_trial
 from bench.table2 import GAMMA, LABELS, PAPER
 
-# Paper Table 3 (seconds) and our targets, for the 5000-step loop.
+# Paper Table 3 (seconds) and the targets set for this project (full matrix and DUIPI; none
+# for DUIPI-QM), for the 5000-step loop.
 PAPER_SECONDS = {"full": 7 * 60.0, "diagonal": 14.0, "diagonal-qm": 14.0}
-TARGET_SECONDS = {"full": 8.0, "diagonal": 2.0, "diagonal-qm": 2.0}
+TARGET_SECONDS = {"full": 8.0, "diagonal": 2.0}
 METHODS = ("rmax", "mbie-eb", "full", "diagonal", "diagonal-qm")
 
 
