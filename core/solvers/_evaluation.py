@@ -202,17 +202,20 @@ def _sparse_inverse(
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         return None
-    sparse, u, c = prep.sparse_policy_matrix(prep.P, pi)
-    lu = _factorise(sparse, gamma)
-    if lu.L.nnz + lu.U.nnz > _SPARSE_INVERSE_MAX_FILL * s * s:
+    factors = _factorisation(prep, prep.P, pi, gamma)
+    if factors.lu.L.nnz + factors.lu.U.nnz > _SPARSE_INVERSE_MAX_FILL * s * s:
         return None
-    w = np.asarray(lu.solve(np.eye(s)), dtype=np.float64)
-    if np.any(u):
-        # (A₀ − γ u cᵀ)⁻¹ = W₀ + γ (W₀u)(cᵀW₀) / (1 − γ cᵀW₀u), in place on W₀.
-        w0_u = w @ u
-        c_w0 = c @ w
-        w += np.outer(w0_u, c_w0 * (gamma / (1.0 - gamma * float(c @ w0_u))))
-    return w
+    return factors.solve(np.eye(s))
+
+
+def _factorisation(
+    prep: Prepared, op: Operator, weight: NDArray[np.float64], factor: float
+) -> Factorisation:
+    """A new sparse LU of the policy system of ``op`` weighted by ``weight``."""
+    sparse, u, c = prep.sparse_policy_matrix(op, weight)
+    lu = _factorise(sparse, factor)
+    a0_u = np.asarray(lu.solve(u), dtype=np.float64) if np.any(u) else None
+    return Factorisation(op, weight.copy(), factor, lu, a0_u, c)
 
 
 def _factorise(sparse: sp.csr_array, factor: float) -> spla.SuperLU:
@@ -374,17 +377,8 @@ def _solve_direct(
         or cached.factor != factor
         or not np.array_equal(cached.weight, weight)
     ):
-        sparse, u, c = prep.sparse_policy_matrix(op, weight)
-        lu = _factorise(sparse, factor)
-        a0_u = np.asarray(lu.solve(u), dtype=np.float64) if np.any(u) else None
-        cached = Factorisation(op, weight.copy(), factor, lu, a0_u, c)
-        prep.factors[name] = cached
-    x = np.asarray(cached.lu.solve(rhs), dtype=np.float64)
-    if cached.a0_u is not None:
-        a0_u, c = cached.a0_u, cached.c
-        scale = factor * (c @ x) / (1.0 - factor * float(c @ a0_u))
-        x = x + (np.outer(a0_u, scale) if x.ndim == 2 else a0_u * scale)
-    return x
+        cached = prep.factors[name] = _factorisation(prep, op, weight, factor)
+    return cached.solve(rhs)
 
 
 def _iterate(

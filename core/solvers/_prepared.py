@@ -76,6 +76,18 @@ class Factorisation:
     a0_u: NDArray[np.float64] | None
     c: NDArray[np.float64]
 
+    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``x`` of ``(I − factor·(sparse + u cᵀ)) x = rhs``, ``rhs`` ``(S,)`` or ``(S, k)``.
+
+        The LU solves the sparse part; Sherman–Morrison adds the rank-one part's correction
+        in place, so a solve for the identity holds one ``S × S`` array.
+        """
+        x = np.asarray(self.lu.solve(rhs), dtype=np.float64)
+        if self.a0_u is not None:
+            scale = self.factor * (self.c @ x) / (1.0 - self.factor * float(self.c @ self.a0_u))
+            x += np.multiply.outer(self.a0_u, scale)
+        return x
+
 
 @dataclass(frozen=True, eq=False)
 class Operator:
