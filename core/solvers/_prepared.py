@@ -133,16 +133,12 @@ class Operator:
         """``M @ x`` for ``x`` of shape ``(S+1,)`` or ``(S+1, k)``."""
         if self.dense is not None:
             return np.asarray(self.dense @ x)
-        low_rank = self.col_support @ x
-        if x.ndim == 1:
-            if self.data.size <= _BINCOUNT_MAX_NNZ:
-                sparse = np.bincount(
-                    self.entry_row, weights=self.data * x[self.col], minlength=self.n_rows
-                )
-            else:
-                sparse = self.sparse @ x
-            return np.asarray(sparse + self.row_weight * low_rank)
-        return np.asarray(self.sparse @ x) + np.outer(self.row_weight, low_rank)
+        if x.ndim == 1 and self.data.size <= _BINCOUNT_MAX_NNZ:
+            sparse = np.bincount(
+                self.entry_row, weights=self.data * x[self.col], minlength=self.n_rows
+            )
+            return np.asarray(sparse + self.row_weight * (self.col_support @ x))
+        return self.source.matvec(x)
 
     @property
     def n_rows(self) -> int:
