@@ -7,8 +7,26 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
   episodes, so that a method can count, estimate the behaviour policy or hold episodes out.
 * :class:`Improvement`: what a method returns — the policy and, where the method has one, its
   claim about the improvement ``ΔV = V^π − V^πb`` from the start distribution.
+* :data:`REFERENCE_METHODS`: the literature's methods (basic RL, RaMDP, Π_b-SPIBB,
+  Π≤b-SPIBB alias Lower-SPIBB, Approx-Soft-SPIBB) on the maximum-likelihood model.
 """
 
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
+from core.improvement._ml import MLModel
+from core.improvement.reference import REFERENCE_METHODS, ImprovementMethod
+from core.improvement.soft_spibb import approx_soft_spibb
+from core.improvement.spibb import basic_rl, pi_b_spibb, pi_leq_b_spibb, ramdp
 
-__all__ = ["Batch", "Improvement", "empirical_behaviour"]
+__all__ = [
+    "REFERENCE_METHODS",
+    "Batch",
+    "Improvement",
+    "ImprovementMethod",
+    "MLModel",
+    "approx_soft_spibb",
+    "basic_rl",
+    "empirical_behaviour",
+    "pi_b_spibb",
+    "pi_leq_b_spibb",
+    "ramdp",
+]
