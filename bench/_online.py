@@ -13,7 +13,7 @@ Agents:
   assume rewards in [0, 1], so β is read in units of R_max (β = 0.01 is 100 reward units in
   RiverSwim, 0.01 in Trap where R_max = 1). With β in raw reward units, 0.01 is no bonus at
   all next to RiverSwim's 10 000 and the agent settles for the reward of 5.
-* :class:`UncertaintyAgent`: :func:`core.estimators.fit` with a Dirichlet prior α and then
+* :class:`UncertaintyAgent`: :func:`core.estimate.fit` with a Dirichlet prior α and then
   :func:`core.solvers.solve` with ``method`` full / diagonal / diagonal-qm at ξ ≤ 0 and
   ``policy="deterministic"`` (exploration setting). It acts on the action with the largest
   π(a|s) (lowest index on ties); π is deterministic here, so that is the policy's own action.
@@ -174,14 +174,14 @@ class UncertaintyAgent:
 
     Rewards: the paper does not say how §8.2 modelled them. Both domains' rewards are
     deterministic, so an observed (s, a, s') has a known reward: a normal model
-    (:class:`core.estimators.NormalRewards`) with a tiny noise, 1e-5 R_max. An unobserved one
+    (:class:`core.estimate.NormalRewards`) with a tiny noise, 1e-5 R_max. An unobserved one
     has the prior N(0, R_max²): the same knowledge of the reward scale that R-Max and MBIE-EB
     are given, here as uncertainty rather than as a bonus (it shrinks an observed mean by a
     relative 1e-10). The prior is what makes exploration possible at all: with transition
     uncertainty alone, an untried action can at best promise the values the agent has already
     seen. Two alternatives fail on RiverSwim (measured): a prior of sd 1e-3 R_max (rewards
     0 until observed) leaves σQ too small for any of the three methods to leave state 0, and
-    :class:`core.estimators.MeanRewards` gives an unobserved transition the mean of all
+    :class:`core.estimate.MeanRewards` gives an unobserved transition the mean of all
     observed rewards (empirical Bayes), so after the first reward of 5 every Q is
     5 / (1 − γ) = 100 with σQ = 0.
 
@@ -223,7 +223,7 @@ class UncertaintyAgent:
         tol: float = 1e-6,
         max_iter: int | None = None,
     ) -> None:
-        from core.estimators import DirichletTransitions, NormalRewards
+        from core.estimate import DirichletTransitions, NormalRewards
 
         self.counts = _DenseCounts(n_states, n_actions)
         self.method, self.xi, self.gamma, self.tol = method, xi, gamma, tol
@@ -243,7 +243,7 @@ class UncertaintyAgent:
         return int(self.greedy[state])
 
     def observe(self, state: int, action: int, reward: float, next_state: int) -> None:
-        from core.estimators import fit
+        from core.estimate import fit
         from core.solvers import solve
 
         self.counts.add(state, action, reward, next_state)

@@ -3,7 +3,7 @@
 On a small random MDP with plenty of data (3 states × 2 actions, 150 transitions per pair,
 Dirichlet α = 1, normal rewards with σ₀ = 1 and prior N(0, 10²), γ = 0.9), solve for the
 stochastic certain-optimal policy at each ξ, draw MDPs from the posterior
-(:func:`core.posterior.sample_mdps`), evaluate the returned policy exactly in each (dense
+(:func:`core.estimate.sample_mdps`), evaluate the returned policy exactly in each (dense
 linear solve), and print the fraction of (sample, state, action) whose true Q^π is at least
 the solver's Q − ξσQ, beside the nominal Φ(ξ). Full-matrix UP is the one expected to match;
 DUIPI's σQ drops the correlations between pairs (NOTES item 9). The same setup is asserted,
@@ -27,8 +27,7 @@ import numpy as np
 
 from bench._common import print_environment
 from core.counts import TransitionCounts
-from core.estimators import DirichletTransitions, NormalRewards, fit
-from core.posterior import sample_mdps
+from core.estimate import DirichletTransitions, NormalRewards, fit, sample_mdps
 from core.solvers import solve
 
 S, A, GAMMA, PER_PAIR = 3, 2, 0.9, 150

@@ -40,7 +40,7 @@ import numpy as np
 
 from bench._common import print_environment
 from core import Estimate, TransitionCounts
-from core.estimators import DirichletTransitions, MeanRewards, NormalRewards, fit
+from core.estimate import DirichletTransitions, MeanRewards, NormalRewards, fit
 from core.simulators import RiverSwim, table1_transitions
 from core.solvers import solve
 

@@ -48,7 +48,7 @@ from bench._common import peak_rss_mib, print_environment, timed, timed2
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
 from core import Estimate, TransitionCounts
-from core.estimators import DirichletTransitions, MeanRewards, fit
+from core.estimate import DirichletTransitions, MeanRewards, fit
 from core.solvers import solve
 
 GAMMA = 0.95

@@ -9,7 +9,7 @@ grid (one quantile, one uniform without range, one explicit edges), five actions
   new triple).
 
 Baseline, in the same run: the counting pass done the naive way, adding each chunk's counts to
-one running total (``total = total + chunk``), against ``core.tally``'s binary-counter merge.
+one running total (``total = total + chunk``), against ``core.log_pass``'s binary-counter merge.
 The chunks are generated into memory first, so the figures are the passes alone.
 
 Usage: ``.venv/bin/python bench/pipeline_fit.py [--rows 2000000]``.
@@ -33,8 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench._common import peak_rss_mib, print_environment
 from core import TransitionCounts, table
 from core.grid import Grid, fit_grid
+from core.log_pass import tally
 from core.spec import PipelineSpec
-from core.tally import tally
 
 T = TypeVar("T")
 
@@ -117,7 +117,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--rows", type=int, default=2_000_000)
     args = parser.parse_args()
-    print_environment("fit_model passes: grid, counting (core.tally) vs a naive running total")
+    print_environment("fit_model passes: grid, counting (core.log_pass) vs a naive running total")
     print(f"# chunks of {CHUNK} rows generated into memory first; times are the passes alone")
     for kind in ("plant", "random"):
         chunks = list(source(args.rows, kind))
@@ -126,7 +126,7 @@ def main() -> None:
             "grid pass (fit_grid)", lambda c=chunks: fit_grid(SPEC.grid, lambda: iter(c)), args.rows
         )
         ours = timed(
-            "counting pass, core.tally", lambda c=chunks, g=grid: tally(iter(c), g), args.rows
+            "counting pass, core.log_pass", lambda c=chunks, g=grid: tally(iter(c), g), args.rows
         )
         base = timed(
             "counting pass, baseline running total",

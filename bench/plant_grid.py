@@ -47,8 +47,7 @@ import numpy as np
 from bench._common import peak_rss_mib, print_environment
 from bench._plant import PlantGrid
 from bench._vi import default_allowed, value_iteration
-from core.estimate import Estimate
-from core.estimators import DirichletTransitions, MeanRewards, fit
+from core.estimate import DirichletTransitions, Estimate, MeanRewards, fit
 from core.solvers import solve
 
 GAMMA = 0.95

@@ -14,16 +14,17 @@ database; :mod:`service` is a thin layer over it. Used as a library::
 
 from core.counts import TransitionCounts
 from core.errors import CoreError, EstimationError, LogReadError, SolverError, SpecError
-from core.estimate import Estimate, SparseRankOne
-from core.estimators import (
+from core.estimate import (
     DirichletTransitions,
+    Estimate,
     FrequentistTransitions,
     MeanRewards,
     NormalGammaRewards,
     NormalRewards,
+    SparseRankOne,
     fit,
+    sample_mdps,
 )
-from core.posterior import sample_mdps
 from core.solvers import Evaluation, SolveResult, evaluate, solve
 
 __all__ = [

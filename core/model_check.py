@@ -38,8 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from core.log_pass import Episodes
 from core.solvers import Evaluation
-from core.tally import Episodes
 
 __all__ = ["MIN_EPISODES", "TAIL_WEIGHT", "Z_CRITICAL", "ModelCheck", "check_model"]
 

@@ -34,7 +34,7 @@ from pydantic import (
 from core.errors import SpecError
 
 if TYPE_CHECKING:
-    from core.estimators import (
+    from core.estimate import (
         DirichletTransitions,
         FrequentistTransitions,
         MeanRewards,
@@ -527,8 +527,8 @@ class DirichletSpec(_Spec):
     )
 
     def to_core(self) -> DirichletTransitions:
-        """The matching :class:`core.estimators.DirichletTransitions`."""
-        from core.estimators import DirichletTransitions
+        """The matching :class:`core.estimate.DirichletTransitions`."""
+        from core.estimate import DirichletTransitions
 
         return DirichletTransitions(alpha=self.alpha)
 
@@ -539,8 +539,8 @@ class FrequentistSpec(_Spec):
     kind: Literal["frequentist"] = Field(description="Estimator kind.", examples=["frequentist"])
 
     def to_core(self) -> FrequentistTransitions:
-        """The matching :class:`core.estimators.FrequentistTransitions`."""
-        from core.estimators import FrequentistTransitions
+        """The matching :class:`core.estimate.FrequentistTransitions`."""
+        from core.estimate import FrequentistTransitions
 
         return FrequentistTransitions()
 
@@ -551,8 +551,8 @@ class MeanRewardsSpec(_Spec):
     kind: Literal["mean"] = Field(description="Estimator kind.", examples=["mean"])
 
     def to_core(self) -> MeanRewards:
-        """The matching :class:`core.estimators.MeanRewards`."""
-        from core.estimators import MeanRewards
+        """The matching :class:`core.estimate.MeanRewards`."""
+        from core.estimate import MeanRewards
 
         return MeanRewards()
 
@@ -570,8 +570,8 @@ class NormalRewardsSpec(_Spec):
     )
 
     def to_core(self) -> NormalRewards:
-        """The matching :class:`core.estimators.NormalRewards`."""
-        from core.estimators import NormalRewards
+        """The matching :class:`core.estimate.NormalRewards`."""
+        from core.estimate import NormalRewards
 
         return NormalRewards(
             noise_sd=self.noise_sd, prior_mean=self.prior_mean, prior_sd=self.prior_sd
@@ -597,8 +597,8 @@ class NormalGammaRewardsSpec(_Spec):
     )
 
     def to_core(self) -> NormalGammaRewards:
-        """The matching :class:`core.estimators.NormalGammaRewards`."""
-        from core.estimators import NormalGammaRewards
+        """The matching :class:`core.estimate.NormalGammaRewards`."""
+        from core.estimate import NormalGammaRewards
 
         return NormalGammaRewards(
             mu0=self.mu0, kappa0=self.kappa0, alpha0=self.alpha0, beta0=self.beta0
@@ -631,7 +631,7 @@ class EstimatorSpec(_Spec):
         DirichletTransitions | FrequentistTransitions,
         MeanRewards | NormalRewards | NormalGammaRewards,
     ]:
-        """The ``(transitions, rewards)`` estimator dataclasses of :mod:`core.estimators`."""
+        """The ``(transitions, rewards)`` estimator dataclasses of :mod:`core.estimate`."""
         return self.transitions.to_core(), self.rewards.to_core()
 
 

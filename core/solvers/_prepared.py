@@ -269,7 +269,7 @@ def _operator(op: SparseRankOne, entry_row: NDArray[np.int64]) -> Operator:
 def prepare(estimate: Estimate) -> Prepared:
     """Derive the per-solve structures of ``estimate`` (O(nnz + S·A))."""
     n_actions = estimate.n_actions
-    # A fit's four operators share one CSR layout (core.estimators), hence one entry → row map.
+    # A fit's four operators share one CSR layout (core.estimate), hence one entry → row map.
     p_rows = estimate.P.entry_rows
 
     def operator(op: SparseRankOne) -> Operator:

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from core import Estimate
-from core.estimators import (
+from core.estimate import (
     DirichletTransitions,
     FrequentistTransitions,
     MeanRewards,

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core import Estimate, EstimationError, SparseRankOne, TransitionCounts
-from core.estimators import (
+from core.estimate import (
     DirichletTransitions,
     FrequentistTransitions,
     MeanRewards,

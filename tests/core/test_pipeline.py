@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from core.errors import SpecError
-from core.estimators import DirichletTransitions, MeanRewards, fit
+from core.estimate import DirichletTransitions, MeanRewards, fit
 from core.pipeline import FittedModel, act, fit_model, solve_model
 from core.spec import EstimatorSpec, GridSpec, LogSpec, PipelineSpec, SolveSpec, parse_spec
 

@@ -6,7 +6,7 @@ import pytest
 import yaml
 from pydantic import BaseModel
 
-from core import estimators, spec
+from core import estimate, spec
 from core.errors import SpecError
 from core.spec import LogSpec, PipelineSpec, load_spec, parse_spec
 
@@ -70,20 +70,20 @@ def test_yaml_and_json_give_the_same_spec(tmp_path):
 
 def test_estimator_specs_map_to_the_core_dataclasses():
     transitions, rewards = parse_spec(json.loads(TWO_STATE)).estimator.to_core()
-    assert transitions == estimators.DirichletTransitions(alpha=1.0)
-    assert rewards == estimators.NormalRewards(noise_sd=1.0, prior_mean=0.0, prior_sd=1.0)
+    assert transitions == estimate.DirichletTransitions(alpha=1.0)
+    assert rewards == estimate.NormalRewards(noise_sd=1.0, prior_mean=0.0, prior_sd=1.0)
     data = boiler()
     data["estimator"] = {
         "transitions": {"kind": "frequentist"},
         "rewards": {"kind": "normal-gamma", "mu0": 1.0, "kappa0": 2.0, "alpha0": 3.0},
     }
     transitions, rewards = parse_spec(data).estimator.to_core()
-    assert transitions == estimators.FrequentistTransitions()
-    assert rewards == estimators.NormalGammaRewards(mu0=1.0, kappa0=2.0, alpha0=3.0, beta0=0.0)
+    assert transitions == estimate.FrequentistTransitions()
+    assert rewards == estimate.NormalGammaRewards(mu0=1.0, kappa0=2.0, alpha0=3.0, beta0=0.0)
     data["estimator"] = {"rewards": {"kind": "mean"}}
     transitions, rewards = parse_spec(data).estimator.to_core()
-    assert transitions == estimators.DirichletTransitions(alpha=1.0)
-    assert rewards == estimators.MeanRewards()
+    assert transitions == estimate.DirichletTransitions(alpha=1.0)
+    assert rewards == estimate.MeanRewards()
 
 
 def test_a_list_of_xi_is_a_sweep():

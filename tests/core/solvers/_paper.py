@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.counts import TransitionCounts
-from core.estimate import Estimate
-from core.estimators import DirichletTransitions, NormalRewards, fit
+from core.estimate import DirichletTransitions, Estimate, NormalRewards, fit
 
 GAMMA = 0.975  # pinned by the ξ = 0 row (NOTES.md, "Table 1")
 

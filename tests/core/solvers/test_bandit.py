@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 from core.counts import TransitionCounts
-from core.estimators import DirichletTransitions, NormalRewards, fit
+from core.estimate import DirichletTransitions, NormalRewards, fit
 from core.solvers import solve
 
 GAMMA = 0.9

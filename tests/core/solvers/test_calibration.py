@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from core.counts import TransitionCounts
-from core.estimators import DirichletTransitions, NormalRewards, fit
-from core.posterior import sample_mdps
+from core.estimate import DirichletTransitions, NormalRewards, fit, sample_mdps
 from core.solvers import solve
 
 S, A, GAMMA = 3, 2, 0.9

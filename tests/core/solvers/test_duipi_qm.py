@@ -84,7 +84,7 @@ def test_qm_at_xi_zero_is_value_iteration() -> None:
 def _riverswim_estimate(steps: int, seed: int):
     """An estimate from ``steps`` uniformly random RiverSwim actions."""
     from core import TransitionCounts
-    from core.estimators import DirichletTransitions, NormalRewards, fit
+    from core.estimate import DirichletTransitions, NormalRewards, fit
     from core.simulators import RiverSwim
 
     sim, rng = RiverSwim(), np.random.default_rng(seed)

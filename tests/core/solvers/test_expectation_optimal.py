@@ -7,8 +7,7 @@ import pytest
 
 import core.solvers._evaluation as evaluation_module
 from core.counts import TransitionCounts
-from core.estimate import Estimate
-from core.estimators import DirichletTransitions, NormalRewards, fit
+from core.estimate import DirichletTransitions, Estimate, NormalRewards, fit
 from core.solvers import solve
 
 

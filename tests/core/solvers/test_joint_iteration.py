@@ -239,7 +239,7 @@ def test_a_second_start_that_joins_the_first_run_ends_there() -> None:
 def _grid_estimate(side: int, n: int, seed: int):
     """Scattered transitions on a side×side grid; action 2k / 2k+1 pushes axis k up / down."""
     from core.counts import TransitionCounts
-    from core.estimators import DirichletTransitions, MeanRewards, fit
+    from core.estimate import DirichletTransitions, MeanRewards, fit
 
     rng = np.random.default_rng(seed)
     xy = rng.integers(0, side, size=(n, 2))

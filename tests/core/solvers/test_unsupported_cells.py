@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from core.counts import TransitionCounts
-from core.estimators import DirichletTransitions, NormalRewards, fit
+from core.estimate import DirichletTransitions, NormalRewards, fit
 from core.solvers import evaluate, solve
 
 

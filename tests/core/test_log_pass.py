@@ -7,7 +7,7 @@ import pytest
 
 from core.errors import LogReadError, SpecError
 from core.grid import Dimension, Grid
-from core.tally import Holdout, tally
+from core.log_pass import Holdout, tally
 
 
 def _grid() -> Grid:

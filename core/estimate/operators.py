@@ -102,7 +102,7 @@ class Estimate:
         n_states: Number of grid cells S (the terminal state S is extra).
         n_actions: Number of actions A.
         P: Entries ``p``; each row sums to 1 (rows of unsupported pairs too, by the rule
-            documented in :mod:`core.estimators`).
+            documented in :mod:`core.estimate`).
         PR: Entries ``p * R``.
         P2: Entries ``p²``.
         P2R: Entries ``p² * R``.
@@ -114,7 +114,7 @@ class Estimate:
             ``1 / (α₀ + 1)`` for a Dirichlet posterior with total concentration α₀,
             ``1 / (n − 1)`` for the frequentist estimate; 0 where p is known exactly.
         visits: Observed transitions per row, shape ``(S*A,)``.
-        supported: Per row, whether the data supports the pair (see :mod:`core.estimators`).
+        supported: Per row, whether the data supports the pair (see :mod:`core.estimate`).
         description: Human-readable summary of the estimator (for reports).
     """
 

@@ -3,16 +3,17 @@ import re
 import numpy as np
 import pytest
 
-from core import Estimate, EstimationError, TransitionCounts, posterior
-from core.estimators import (
+from core import Estimate, EstimationError, TransitionCounts
+from core.estimate import (
     DirichletTransitions,
     FrequentistTransitions,
     MeanRewards,
     NormalGammaRewards,
     NormalRewards,
     fit,
+    sample_mdps,
+    sampling,
 )
-from core.posterior import sample_mdps
 
 N_SAMPLES = 20_000
 Z = 5.0  # Monte Carlo tolerance in standard errors (several hundred checks per run)
@@ -93,7 +94,7 @@ def test_sampling_in_blocks_of_rows_keeps_every_row_in_its_place(
 ) -> None:
     # Ten blocks of 20 rows, one sample per block: rows and entries must line up across
     # blocks. The rewards differ by entry, so a shifted entry would show in the means.
-    monkeypatch.setattr(posterior, "_BLOCK_ELEMENTS", 101 * 20)
+    monkeypatch.setattr(sampling, "_BLOCK_ELEMENTS", 101 * 20)
     rng = np.random.default_rng(4)
     n, size = 300, 200
     counts = TransitionCounts.from_transitions(

@@ -1,4 +1,4 @@
-"""Dense samples of whole MDPs from the posterior that :func:`core.estimators.fit` summarises.
+"""Dense samples of whole MDPs from the posterior that :func:`core.estimate.fit` summarises.
 
 For small MDPs only (tests, calibration studies of the propagated σQ): the output is dense,
 ``size`` samples of P and of the mean rewards R, each of shape ``(S*A, S+1)``.
@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from core.counts import TransitionCounts
 from core.errors import EstimationError
-from core.estimators import (
+from core.estimate.fit import (
     DirichletTransitions,
     RewardModel,
     RewardPosterior,
@@ -42,10 +42,10 @@ def sample_mdps(
     """Draw MDPs (P and mean rewards R) from the posterior given the counts.
 
     Transitions: per row, the Dirichlet posterior ``Dir(α + n_k)`` over the successor support
-    (:func:`~core.estimators.successor_support`); an unsupported pair with α > 0 draws from the
+    (:func:`~core.estimate.successor_support`); an unsupported pair with α > 0 draws from the
     prior ``Dir(α, …, α)``, and with α = 0 it is the certain self-loop that ``fit`` uses.
     Rewards: every (s, a, s') independently from the posterior of its mean reward
-    (:func:`~core.estimators.reward_posterior`): normal for ``NormalRewards`` and
+    (:func:`~core.estimate.reward_posterior`): normal for ``NormalRewards`` and
     ``MeanRewards`` (with the variance of the mean), the marginal Student-t of the mean for
     ``NormalGammaRewards``. Where ``fit`` falls back to another variance (the Student-t having
     none), the draw is normal with that variance, so that the samples' first two moments are
@@ -54,7 +54,7 @@ def sample_mdps(
 
     Args:
         counts: Transition counts with at least one transition.
-        transitions: A :class:`~core.estimators.DirichletTransitions` model.
+        transitions: A :class:`~core.estimate.DirichletTransitions` model.
         rewards: The reward model.
         rng: Source of randomness.
         size: Number of MDPs to draw, ≥ 1.

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from core.counts import TransitionCounts
-from core.estimate import Estimate, SparseRankOne
+from core.estimate.operators import Estimate, SparseRankOne
 
 __all__ = [
     "DirichletTransitions",
