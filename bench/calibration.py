@@ -6,7 +6,7 @@ stochastic certain-optimal policy at each ξ, draw MDPs from the posterior
 (:func:`core.estimate.sample_mdps`), evaluate the returned policy exactly in each (dense
 linear solve), and print the fraction of (sample, state, action) whose true Q^π is at least
 the solver's Q − ξσQ, beside the nominal Φ(ξ). Full-matrix UP is the one expected to match;
-DUIPI's σQ drops the correlations between pairs (NOTES item 9). The same setup is asserted,
+DUIPI's σQ drops the correlations between pairs (docs/decisions.md#d9). The same setup is asserted,
 with tolerances, in ``tests/core/solvers/test_calibration.py``.
 
 Run from the repository root::

@@ -1,12 +1,12 @@
 """Literal harmonic schedule vs the fast scheme of the joint iteration (stochastic policies).
 
 The joint iteration of eqs. 17–18 moves π by 1/t towards the greedy action (Algorithm 1), so
-it reaches a stochastic limit only like 1/t (NOTES item 5); the solvers' ``fast`` schedule
+it reaches a stochastic limit only like 1/t (docs/decisions.md#d5); the solvers' ``fast`` schedule
 gets to the same fixed point by policy iteration and Newton on the indifference equations.
 Both are run here, in one process, on
 
 * Table 1's data (eqs. 32–34): Dirichlet(α = 1) transitions, normal rewards with σ₀ = 1 and an
-  N(0, 1) prior on the mean, γ = 0.975 (NOTES), full-matrix UP, Table 1's ξ values;
+  N(0, 1) prior on the mean, γ = 0.975 (docs/decisions.md#d13), full-matrix UP, Table 1's ξ values;
 * RiverSwim data: ``--riverswim-samples`` transitions of a uniformly random policy from the
   simulator (seeded), Dirichlet(α = 0.3) transitions and sample-mean rewards, γ = 0.95,
   full-matrix UP and DUIPI at ξ ∈ {0.5, 1, 2}.
@@ -16,7 +16,7 @@ scheme) and seconds of each schedule, whether each converged to ``--tol``, the s
 max |Δπ| between the two policies.
 
 One row differs by design: Table 1 at ξ = −4 (max |Δπ| = 1). Both schedules converge, to two
-deterministic fixed points (NOTES item 4): the harmonic schedule on exact evaluations stays
+deterministic fixed points (docs/decisions.md#d4): the harmonic schedule on exact evaluations stays
 at its tie start's, π = (1, 0) in both states (start value 74.197); the fast scheme's rule,
 the larger start value of its two starts, gives π(s₀) = (0, 1), π(s₁) = (1, 0) (74.383),
 which is Table 1's row.

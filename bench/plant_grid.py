@@ -17,7 +17,7 @@ once on a 256-cell grid, so that one-time first-call costs are not timed (see ``
 * DUIPI, stochastic certain-optimal at ξ = 1, reporting its own (diagonal) evaluation
   (target ≤ 0.5 s),
 * the same DUIPI solve with the default report, the full-matrix evaluation of the returned
-  policy (the guarantee that holds, NOTES item 9): the difference is that one evaluation,
+  policy (the guarantee that holds, docs/decisions.md#d9): the difference is that one evaluation,
 * full-matrix UP, stochastic certain-optimal at ξ = 1 (target ≤ 10 s, peak memory ≤ 2 GB).
 
 The solvers' outer iterations (policy evaluations) are capped by ``--max-iter`` (default

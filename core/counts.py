@@ -82,8 +82,7 @@ class TransitionCounts:
         return self._pair_counts
 
     # Computed once: one fit reads each of them several times (the estimators, the layout
-    # of the operators, the support rule); in the online RiverSwim loop of bench/table3.py
-    # that took a fit from 209 to 177 µs.
+    # of the operators, the support rule); see bench/README.md, "Solver tuning".
     @cached_property
     def _rows(self) -> NDArray[np.int64]:
         rows = np.repeat(np.arange(self.n_pairs, dtype=np.int64), np.diff(self.indptr))

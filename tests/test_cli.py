@@ -44,7 +44,7 @@ def test_table1_through_sigmaq_solve_reproduces_the_papers_row_at_xi_1(tmp_path:
     assert code == 0
     report = Report.model_validate_json(out.read_text())
     cells = report.solution().cells
-    # Table 1, row ξ = 1 (NOTES.md): π(1,1) = 0.61, π(2,1) = 0.78.
+    # Table 1, row ξ = 1 (docs/decisions.md#d13): π(1,1) = 0.61, π(2,1) = 0.78.
     assert cells[0].probs[0] == pytest.approx(0.61, abs=0.03)
     assert cells[1].probs[0] == pytest.approx(0.78, abs=0.03)
     assert report.solution().summary.confidence == pytest.approx(0.8413, abs=1e-4)

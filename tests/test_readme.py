@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 OPENAPI_PATHS = set(json.loads((ROOT / "openapi" / "openapi.json").read_text())["paths"])
 
-# The paper's Table 1, row ξ = 1: π(1, a1), π(2, a1). NOTES.md: the policy columns are
+# The paper's Table 1, row ξ = 1: π(1, a1), π(2, a1). docs/decisions.md#d13: the policy columns are
 # reproducible to about 0.02 at γ = 0.975; tests/core/solvers/test_table1.py uses 0.03.
 PAPER_PI_A1 = [0.61, 0.78]
 PAPER_ATOL = 0.03

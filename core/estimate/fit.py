@@ -301,7 +301,7 @@ def _sample_mean_variances(
 ) -> tuple[NDArray[np.float64], float, float]:
     """Eq. 24 with its small-count fallbacks: per-entry variance of the mean, background.
 
-    Decisions (NOTES item 6): the variance in eq. 24 is the maximum-likelihood one, so the
+    Decisions (docs/decisions.md#d6): the variance in eq. 24 is the maximum-likelihood one, so the
     variance of the mean is ``Var_ML / (n − 1)``, defined for n ≥ 2. A group with n = 1 takes
     the pooled within-group variance of a single reward, ``Σ ss / Σ (n − 1)`` over groups with
     n ≥ 2 (the noise level the data shows elsewhere); without such groups the sample variance
@@ -468,8 +468,8 @@ def fit(counts: TransitionCounts, transitions: TransitionModel, rewards: RewardM
     """Fit P(s'|s, a) and R(s, a, s') with their uncertainties from sparse counts.
 
     Rewards are modelled per (s, a, s') always: per-(s, a) rewards cannot reproduce the
-    paper's Table 1 (NOTES.md). Time and memory are O(nnz + S·A); no dense ``(S*A, S+1)``
-    array is built.
+    paper's Table 1 (docs/decisions.md#d13). Time and memory are O(nnz + S·A); no dense
+    ``(S*A, S+1)`` array is built.
 
     Args:
         counts: Transition counts with at least one transition.

@@ -1,8 +1,8 @@
 """RiverSwim (Strehl & Littman 2008), the first exploration benchmark of the paper (§8.2).
 
-Dynamics, as ``shared/paper/NOTES.md`` states them (the paper's own Fig. 3 and the original
+Dynamics as docs/decisions.md#d16 records them (the paper's own Fig. 3 and the original
 figure of Strehl & Littman were not available to check them against; the numbers below are
-the commonly cited ones and are ours to vouch for only as far as NOTES.md goes):
+the commonly cited ones):
 
 * Six states ``0 .. 5`` in a row (0 is the leftmost), two actions ``LEFT = 0``,
   ``RIGHT = 1``.

@@ -2,8 +2,9 @@
 
 The paper defines the class by its prior, not by one MDP: each transition distribution
 ``P(·|s, a)`` is Beta(1, 1) (uniform), each reward is normal with a fixed noise σ₀ = 1 around a
-mean with prior N(0, 1), all pairs independent. Following ``NOTES.md``, the reward means are
-per (s, a, s') (as eqs. 6, 9 and 24 write them): per (s, a) means cannot reproduce Table 1.
+mean with prior N(0, 1), all pairs independent. Following docs/decisions.md#d13, the reward
+means are per (s, a, s') (as eqs. 6, 9 and 24 write them): per (s, a) means cannot reproduce
+Table 1.
 :meth:`TwoStateMDP.sample_prior` draws a member of the class; :func:`table1_transitions`
 returns the ten observations of eqs. (32)–(34) that Table 1 was computed from. States and
 actions are 0-based here (the paper's state 1 is our 0). The start state is 0, the state whose
@@ -75,7 +76,7 @@ def table1_transitions() -> tuple[
     Returns:
         ``(state, action, reward, next_state)``, each of shape ``(10,)``. The paper lists
         eleven states and ten actions and rewards: transition ``t`` goes from ``s[t]`` to
-        ``s[t+1]`` (``NOTES.md``).
+        ``s[t+1]`` (docs/decisions.md#d13).
     """
     s = np.array([1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2], dtype=np.int64) - 1
     a = np.array([1, 1, 2, 2, 1, 1, 1, 2, 2, 2], dtype=np.int64) - 1

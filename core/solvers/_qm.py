@@ -7,7 +7,7 @@ no value function of π: :func:`~core.solvers.solve` reports the real Q/σQ of t
 its ``evaluation``.
 
 Convergence: the paper keeps Q and σQ bounded "by choosing ξ + γ < 1", read here as
-``|ξ| + γ < 1`` (NOTES item 7; a negative ξ adds ``|ξ|σ`` per backup). The condition is only
+``|ξ| + γ < 1`` (docs/decisions.md#d7; a negative ξ adds ``|ξ|σ`` per backup). The condition is only
 a heuristic, so divergence is detected rather than trusted: a run stops as diverged when Q or
 σQ becomes non-finite or exceeds ``DIVERGENCE_FACTOR`` times the scale of the problem,
 ``(max |r| + max σ_one-step) / (1 − γ)``, which no convergent run approaches.

@@ -48,7 +48,7 @@ _SCHEDULES = ("auto", "fast", "harmonic")
 
 # Default budgets: policy evaluations for the fast and deterministic schedules (each is
 # exact, a handful suffice unless the mixing has many unknowns), Λ steps for the harmonic one
-# (1/t convergence, NOTES item 5), sweeps for DUIPI-QM.
+# (1/t convergence, docs/decisions.md#d5), sweeps for DUIPI-QM.
 _DEFAULT_MAX_EVALUATIONS = 1000
 _DEFAULT_MAX_HARMONIC = 100_000
 _DEFAULT_MAX_SWEEPS = 100_000

@@ -163,7 +163,8 @@ def test_fit_on_random_counts_is_finite_normalised_and_matches_the_reference(
 
 
 def _table1_counts() -> TransitionCounts:
-    # NOTES.md: the ten transitions (s_t, a_t, r_t, s_t+1) of eqs. 32–34; state 1 → 0, a1 → 0.
+    # docs/decisions.md#d13: the ten transitions (s_t, a_t, r_t, s_t+1) of eqs. 32–34;
+    # state 1 → 0, a1 → 0.
     s = [0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
     a = [0, 0, 1, 1, 0, 0, 0, 1, 1, 1]
     r = [1.35, 1, 1, 1, 1, 1, 0, 0, 1, -1]
@@ -201,8 +202,9 @@ def test_table1_posterior_matches_hand_computed_numbers() -> None:
 
 
 def test_table1_expectation_optimal_value_is_the_papers_0_421_at_gamma_0_975() -> None:
-    # Plain value iteration on the fitted means (NOTES.md: the ξ = 0 row pins γ ≈ 0.975 and
-    # the performance column is (1 − γ)·V(state 1)); the paper prints 0.421 with π = a1, a1.
+    # Plain value iteration on the fitted means (docs/decisions.md#d13: the ξ = 0 row pins
+    # γ ≈ 0.975 and the performance column is (1 − γ)·V(state 1)); the paper prints 0.421 with
+    # π = a1, a1.
     est = fit(_table1_counts(), DirichletTransitions(1.0), NormalRewards(1.0, 0.0, 1.0))
     gamma = 0.975
     p = est.P.toarray()[:, :2]

@@ -31,7 +31,7 @@ TABLE1 = {
 
 
 def _table1_frame() -> pd.DataFrame:
-    """The paper's Table 1 data (NOTES.md) as canonical transitions, one episode per row."""
+    """The paper's Table 1 data (docs/decisions.md#d13) as canonical transitions, one per row."""
     s = [1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2]
     a = [1, 1, 2, 2, 1, 1, 1, 2, 2, 2]
     r = [1.35, 1, 1, 1, 1, 1, 0, 0, 1, -1]

@@ -27,7 +27,7 @@ from tests.service._server import REPO_ROOT, Server, running_server
 
 EXAMPLES = REPO_ROOT / "examples"
 JOB_TIMEOUT_S = 60.0
-# The policy columns of Table 1 are reproducible to about 0.02 at γ = 0.975 (paper NOTES.md).
+# The policy columns of Table 1 are reproducible to about 0.02 at γ = 0.975 (docs/decisions.md#d13).
 TABLE1_TOL = 0.03
 # Table 1 of the paper: ξ → (π(1,1), π(1,2), π(2,1), π(2,2)); row "71" is ξ = −1 (OCR) and the
 # missing π(1,1) of row −3 is 1 − π(1,2).

@@ -7,10 +7,10 @@ import numpy as np
 from core.counts import TransitionCounts
 from core.estimate import DirichletTransitions, Estimate, NormalRewards, fit
 
-GAMMA = 0.975  # pinned by the ξ = 0 row (NOTES.md, "Table 1")
+GAMMA = 0.975  # pinned by the ξ = 0 row (docs/decisions.md#d13)
 
 # ξ: (π(1,1), π(1,2), π(2,1), π(2,2), percentile performance), OCR damage repaired as in
-# NOTES.md (the row printed "71" is ξ = −1; π(1,1) restored in rows −1 and −3).
+# docs/decisions.md#d13 (the row printed "71" is ξ = −1; π(1,1) restored in rows −1 and −3).
 TABLE_1 = {
     4.0: (0.57, 0.43, 0.52, 0.48, -0.663),
     3.0: (0.58, 0.42, 0.55, 0.45, -0.409),

@@ -2,7 +2,7 @@
 
 The complete covariance matrix over (Q, P, R) of eqs. 7–10 is propagated as written,
 ``C ← D C Dᵀ`` with the Jacobian of eq. 9, next to the Bellman iteration. The only departure
-from the printed algorithm is its renormalisation line (NOTES item 1): the other actions are
+from the printed algorithm is its renormalisation line (docs/decisions.md#d1): the other actions are
 scaled by ``(1 − π_new(a_max)) / (1 − π_old(a_max))``, which is eq. 18, and a row with
 ``π_old(a_max) = 1`` keeps its zeros. Ties go to the lowest action index (``np.argmax``).
 

@@ -20,7 +20,7 @@ REWARDS = NormalRewards(1.0, 0.0, 10.0)
 def data() -> tuple:
     # 150 transitions per pair of a random MDP whose rewards are centred on 0: enough data
     # for the normal reading of σQ, and values of both signs (DUIPI's per-pair variance
-    # Σp(1−p)d² is not shift invariant, NOTES item 9; with centred values the dropped
+    # Σp(1−p)d² is not shift invariant, docs/decisions.md#d9; with centred values the dropped
     # correlations between pairs are what separates it from the full matrix).
     rng = np.random.default_rng(1)
     p_true = rng.dirichlet(np.full(S, 0.7), size=S * A)

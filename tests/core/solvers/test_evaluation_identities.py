@@ -102,7 +102,7 @@ def test_diagonal_evaluation_equals_dense_iteration_of_eqs_27_to_30(
 
 def test_diagonal_sigma_is_smaller_than_full_where_pairs_share_successors() -> None:
     # Two actions of one state lead to the same successors: the full covariance sees the
-    # shared uncertainty of V, DUIPI drops the cross terms (NOTES item 9).
+    # shared uncertainty of V, DUIPI drops the cross terms (docs/decisions.md#d9).
     mdp = _mdp(11, 1.0, n_states=3, n_actions=2)
     pi = _policy(11, 3, 2)
     full = evaluate(mdp.estimate, pi, gamma=0.95)

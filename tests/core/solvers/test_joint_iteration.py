@@ -186,7 +186,7 @@ def _deterministic_run(
 def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() -> None:
     # A made-up evaluator whose greedy policy counts up in binary (never the same policy
     # twice in 2¹² steps) while every start value is lower than the one before.
-    from core.solvers._joint import _STALL_POLICIES
+    from core.solvers._schedules import STALL_POLICIES
 
     n_states = 12
     weights = 2 ** np.arange(n_states)
@@ -203,8 +203,8 @@ def test_policy_iteration_that_stops_improving_without_a_cycle_is_oscillating() 
 
     outcome = _deterministic_run(evaluator, np.zeros((n_states, 2)))
     assert outcome.status == Status.OSCILLATING
-    # The first evaluation is the best; the run ends after _STALL_POLICIES without progress.
-    assert len(outcome.residuals) == 1 + _STALL_POLICIES
+    # The first evaluation is the best; the run ends after STALL_POLICIES without progress.
+    assert len(outcome.residuals) == 1 + STALL_POLICIES
     np.testing.assert_array_equal(outcome.pi[:, 0], np.ones(n_states))
 
 
@@ -301,8 +301,9 @@ def test_stochastic_fixed_points_on_sparse_grid_data_are_reached_and_verified(
 def test_the_linear_model_of_q_u_is_exact_to_first_order(method: str) -> None:
     """The model the harmonic fallback steps on: Q_u at π, and its change to O(h²)."""
     from core.solvers import _evaluation, _sensitivity
-    from core.solvers._joint import _Driver, _LinearModel
+    from core.solvers._joint_driver import Driver
     from core.solvers._prepared import prepare
+    from core.solvers._schedules import LinearModel
 
     est = _grid_estimate(5, 100, 9)
     prep = prepare(est)
@@ -317,11 +318,11 @@ def test_the_linear_model_of_q_u_is_exact_to_first_order(method: str) -> None:
         return sensitivity_of(prep, pi, gamma, values, plus, minus, rows)
 
     allowed = np.ones((25, 4), dtype=bool)
-    driver = _Driver(evaluator, allowed, xi, 100, np.full(25, 1 / 25), None, sensitivity)
+    driver = Driver(evaluator, allowed, xi, 100, np.full(25, 1 / 25), None, sensitivity)
     rng = np.random.default_rng(0)
     pi = rng.dirichlet(np.ones(4), size=25)
     values, qu, _ = driver.evaluate(pi)
-    model = _LinearModel(driver, pi, values, qu)
+    model = LinearModel(driver, pi, values, qu)
     np.testing.assert_allclose(model.predict(pi), qu, atol=1e-12, rtol=0)
     direction = rng.dirichlet(np.ones(4), size=25) - pi  # stays in the simplex for h ≤ 1
     errors = []

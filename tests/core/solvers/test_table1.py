@@ -10,7 +10,7 @@ from tests.core.solvers import literal_algorithm1 as literal
 from tests.core.solvers._paper import GAMMA, TABLE_1, table1_dense, table1_estimate
 
 # Table 1's performance column is the value of state 1, so state 1 is the start state;
-# it ranks self-consistent policies where several exist (ξ ≤ −3, NOTES item 4).
+# it ranks self-consistent policies where several exist (ξ ≤ −3, docs/decisions.md#d4).
 STATE_1 = np.array([1.0, 0.0])
 
 
@@ -69,7 +69,7 @@ def test_fast_and_harmonic_schedules_reach_the_same_policy(xi: float) -> None:
 
 
 def test_both_deterministic_policies_are_self_consistent_at_xi_minus_3() -> None:
-    # NOTES item 4: with ξ < 0 several deterministic fixed points exist; the start state
+    # docs/decisions.md#d4: with ξ < 0 several deterministic fixed points exist; the start state
     # decides which one the fast schedule returns, and state 1 picks the paper's.
     for policy in (np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 1.0], [1.0, 0.0]])):
         ev = evaluate(table1_estimate(), policy, gamma=GAMMA)
