@@ -324,7 +324,7 @@ def _models() -> list[type[BaseModel]]:
         for v in vars(spec).values()
         if isinstance(v, type)
         and issubclass(v, BaseModel)
-        and v.__module__ == spec.__name__
+        and v.__module__.startswith(f"{spec.__name__}.")
         and not v.__name__.startswith("_")
     ]
 

@@ -1,0 +1,148 @@
+"""The whole pipeline specification, and reading it from a file or a mapping.
+
+:func:`load_spec` reads a :class:`PipelineSpec` from a JSON or YAML file; :func:`parse_spec`
+validates an already-parsed mapping. Both raise :class:`~core.errors.SpecError` whose message
+lists every problem as ``location: what was expected, got what was found``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Self
+
+import yaml
+from pydantic import (
+    Field,
+    ValidationError,
+    model_validator,
+)
+
+from core.errors import SpecError
+from core.spec._base import SpecModel
+from core.spec.error_text import format_validation_error, shorten
+from core.spec.estimator import EstimatorSpec
+from core.spec.grid import GridSpec
+from core.spec.log import LogSpec
+from core.spec.solve import SolveSpec, StatesStart
+
+__all__ = ["PipelineSpec", "load_spec", "parse_spec"]
+
+
+class PipelineSpec(SpecModel):
+    """A whole run: read the log, discretise it, estimate the model and solve it."""
+
+    log: LogSpec = Field(
+        description="How to read the log.",
+        examples=[
+            {
+                "format": "csv",
+                "layout": "transitions",
+                "state": ["s"],
+                "next_state": ["s_next"],
+                "action": "a",
+                "reward": "r",
+            }
+        ],
+    )
+    grid: GridSpec = Field(
+        description="How to discretise the state (and action).",
+        examples=[{"dims": [{"name": "s", "kind": "discrete"}]}],
+    )
+    estimator: EstimatorSpec = Field(
+        default_factory=EstimatorSpec,
+        description="How to estimate P and R with uncertainty.",
+        examples=[
+            {"transitions": {"kind": "dirichlet", "alpha": 1.0}, "rewards": {"kind": "mean"}}
+        ],
+    )
+    solve: SolveSpec = Field(
+        description="What to solve.",
+        examples=[{"xi": 1.0, "gamma": 0.975, "method": "full", "policy": "stochastic"}],
+    )
+
+    @model_validator(mode="after")
+    def _check_grid_matches_log(self) -> Self:
+        """Require one grid dimension per state key, and no other."""
+        names = [d.name for d in self.grid.dims]
+        unknown = [n for n in names if n not in self.log.state]
+        uncovered = [s for s in self.log.state if s not in names]
+        problems = []
+        if unknown:
+            problems.append(
+                f"grid dimensions {unknown!r} are not state keys of the log {self.log.state!r}"
+            )
+        if uncovered:
+            problems.append(f"state keys {uncovered!r} have no grid dimension")
+        start = self.solve.start
+        if isinstance(start, StatesStart) and len(start.states[0]) != len(self.log.state):
+            problems.append(
+                f"solve.start.states must have {len(self.log.state)} values each "
+                f"(one per state key), got {len(start.states[0])}"
+            )
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+
+def load_spec(path: str | Path) -> PipelineSpec:
+    """Read and validate a pipeline specification from a JSON or YAML file.
+
+    Files ending in ``.json`` are parsed as JSON; anything else as YAML (a superset of JSON).
+
+    Args:
+        path: The file.
+
+    Returns:
+        The validated specification.
+
+    Raises:
+        SpecError: The file cannot be read or parsed, or the specification is invalid; the
+            message lists every problem with its location.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        msg = f"Cannot read the specification {str(path)!r}: {err}"
+        raise SpecError(msg, file=str(path)) from None
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+    except json.JSONDecodeError as err:
+        msg = (
+            f"Cannot parse {str(path)!r} as JSON: {err.msg} at line {err.lineno}, "
+            f"column {err.colno}"
+        )
+        raise SpecError(msg, file=str(path)) from None
+    except yaml.YAMLError as err:
+        msg = f"Cannot parse {str(path)!r} as YAML: {err}"
+        raise SpecError(msg, file=str(path)) from None
+    return parse_spec(data, source=str(path))
+
+
+def parse_spec(data: Any, *, source: str = "specification") -> PipelineSpec:
+    """Validate an already-parsed specification (a mapping from JSON or YAML).
+
+    Args:
+        data: The parsed document.
+        source: What to call it in error messages (a file name, "request body", ...).
+
+    Returns:
+        The validated specification.
+
+    Raises:
+        SpecError: The document is not a mapping or the specification is invalid.
+    """
+    if not isinstance(data, Mapping):
+        msg = (
+            f"Invalid {source}: expected a mapping with keys log, grid, estimator, solve, "
+            f"got {shorten(data)}"
+        )
+        raise SpecError(msg, source=source)
+    try:
+        return PipelineSpec.model_validate(data)
+    except ValidationError as err:
+        problems = format_validation_error(err, PipelineSpec)
+        msg = f"Invalid {source}:\n" + "\n".join(f"  {p}" for p in problems)
+        raise SpecError(msg, source=source, problems=problems) from None
