@@ -4,7 +4,7 @@ The default runs jobs in a local :class:`~concurrent.futures.ProcessPoolExecutor
 never blocks the event loop, nor the server's GIL); ``workers`` bounds how many run at once and
 the rest wait as ``queued``. A distributed engine (Dask) can take its place by implementing
 :class:`JobExecutor`: the job state lives in the store, and a worker needs only the
-:class:`~service.worker.WorkerContext` (plain paths and numbers) and a job id.
+:class:`~service.job_context.WorkerContext` (plain paths and numbers) and a job id.
 
 Only the context and the job id cross the process boundary (multiprocessing pickles these
 two plain values internally); every artifact is exchanged through the data directory in
@@ -21,8 +21,9 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Literal, Protocol
 
 from service.errors import problem
+from service.job_context import WorkerContext, cancelled
 from service.store import JobRow, Store
-from service.worker import WorkerContext, cancelled, run_job
+from service.worker import run_job
 
 __all__ = ["JobExecutor", "PoolJobExecutor", "make_executor"]
 

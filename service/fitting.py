@@ -12,11 +12,11 @@ from core.spec import Dim, DiscreteDim, EdgesDim, GridSpec, LogSpec
 from service import catalog
 from service.artifacts import resource_dir
 from service.executor import JobExecutor
+from service.job_context import WorkerContext
 from service.schemas import ModelCreate
 from service.settings import Settings
 from service.store import ResourceRow, Store, new_id
 from service.tasks import fit_dataset_model
-from service.worker import WorkerContext
 
 __all__ = ["accept_model", "check_grid"]
 

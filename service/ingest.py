@@ -16,11 +16,11 @@ from service.artifacts import SOURCE, resource_dir
 from service.atomic import atomic_path
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
+from service.job_context import WorkerContext
 from service.settings import Settings
 from service.store import ResourceRow, Store, new_id
 from service.tasks import ingest_dataset
 from service.upload import Upload, receive_upload
-from service.worker import WorkerContext
 
 __all__ = ["accept_dataset"]
 

@@ -15,17 +15,18 @@ from contextlib import asynccontextmanager
 from fastapi import Depends, FastAPI
 from fastapi.responses import JSONResponse
 
+from service.act_fast_path import ActFastPath
 from service.artifacts import remove_orphans
 from service.auth import require_api_key
 from service.errors import install_handlers, problem
 from service.executor import make_executor
+from service.job_context import WorkerContext
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
 from service.routes import datasets, health, jobs, models, policies
 from service.schemas import problem_response
 from service.settings import Settings
 from service.store import Store
-from service.worker import WorkerContext
 
 __all__ = ["INTERRUPTED", "create_app"]
 
@@ -94,7 +95,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.context = context
     install_handlers(app)
     # Added first, so innermost: metrics and the body cap see its requests too.
-    app.add_middleware(policies.ActFastPath, store=store, settings=settings)
+    app.add_middleware(ActFastPath, store=store, settings=settings)
     app.add_middleware(BodyLimitMiddleware)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
     app.include_router(health.router)

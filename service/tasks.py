@@ -28,9 +28,9 @@ from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.errors import NotFound
+from service.job_context import ProgressReporter, WorkerContext
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
 from service.store import Kind, Store
-from service.worker import ProgressReporter, WorkerContext
 
 __all__ = [
     "TARGET_KIND",

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from service.act_fast_path import ActFastPath
 from service.main import create_app
-from service.routes.policies import ActFastPath
 from service.store import JobRow, ResourceRow, Store, new_id, utc_now
 from tests.service.conftest import (
     ESTIMATOR,

@@ -9,9 +9,10 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from service.job_context import WorkerContext, cancelled
 from service.main import create_app
 from service.store import JobRow, Store
-from service.worker import WorkerContext, cancelled, run_job
+from service.worker import run_job
 from tests.service.conftest import (
     ESTIMATOR,
     GRID,
