@@ -11,16 +11,9 @@ from numpy.typing import NDArray
 
 from core.counts import TransitionCounts
 from core.errors import EstimationError
-from core.estimate.fit import (
-    DirichletTransitions,
-    RewardModel,
-    RewardPosterior,
-    TransitionModel,
-    check_models,
-    reward_posterior,
-    self_loop_pairs,
-    successor_support,
-)
+from core.estimate.fit import check_models, successor_support
+from core.estimate.rewards import RewardModel, RewardPosterior
+from core.estimate.transitions import DirichletTransitions, TransitionModel
 
 __all__ = ["MAX_SAMPLE_ELEMENTS", "sample_mdps"]
 
@@ -45,7 +38,7 @@ def sample_mdps(
     (:func:`~core.estimate.successor_support`); an unsupported pair with α > 0 draws from the
     prior ``Dir(α, …, α)``, and with α = 0 it is the certain self-loop that ``fit`` uses.
     Rewards: every (s, a, s') independently from the posterior of its mean reward
-    (:func:`~core.estimate.reward_posterior`): normal for ``NormalRewards`` and
+    (:meth:`~core.estimate.RewardModel.posterior`): normal for ``NormalRewards`` and
     ``MeanRewards`` (with the variance of the mean), the marginal Student-t of the mean for
     ``NormalGammaRewards``. Where ``fit`` falls back to another variance (the Student-t having
     none), the draw is normal with that variance, so that the samples' first two moments are
@@ -89,8 +82,8 @@ def sample_mdps(
         raise ValueError(msg)
 
     support = transitions.alpha * successor_support(counts)
-    loop = self_loop_pairs(counts, transitions)
-    posterior = reward_posterior(counts, rewards)
+    loop = transitions.self_loops(counts)
+    posterior = rewards.posterior(counts)
     entry_rows = counts.rows()
     p_out = np.empty((size, n_pairs, n_cols))
     r_out = np.empty((size, n_pairs, n_cols))

@@ -8,13 +8,8 @@ from pydantic import (
     Field,
 )
 
-from core.estimate.fit import (
-    DirichletTransitions,
-    FrequentistTransitions,
-    MeanRewards,
-    NormalGammaRewards,
-    NormalRewards,
-)
+from core.estimate.rewards import MeanRewards, NormalGammaRewards, NormalRewards
+from core.estimate.transitions import DirichletTransitions, FrequentistTransitions
 from core.spec._base import SpecModel
 
 __all__ = [
