@@ -18,8 +18,9 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from core.errors import LogReadError
-from core.logs._convert import FALSE, TRUE, RawBatch
+from core.logs._convert import RawBatch
 from core.logs._file import FileSource
+from core.logs._values import FALSE, TRUE
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 

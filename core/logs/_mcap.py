@@ -18,12 +18,13 @@ from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 
 from core.errors import LogReadError
-from core.logs._convert import UNALIGNED, RawBatch
+from core.logs._convert import RawBatch
 from core.logs._file import FileSource
 from core.logs._mcap_decode import Decoders, Topic
 from core.logs._mcap_order import ordered
 from core.logs._mcap_records import McapRecords
 from core.logs._mcap_steps import Steps
+from core.logs._values import UNALIGNED
 from core.logs.stats import LogStats
 from core.spec import LogSpec, split_reference
 

@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from core.logs._convert import NOT_ALIGNED, RawBatch
+from core.logs._convert import RawBatch
 from core.logs._mcap_decode import FIELD_ERRORS
 from core.logs._mcap_order import Released
+from core.logs._values import NOT_ALIGNED
 
 if TYPE_CHECKING:
     from core.logs._mcap import McapSource
