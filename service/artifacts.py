@@ -17,7 +17,7 @@ import shutil
 from pathlib import Path
 
 from service.atomic import remove_temp_files
-from service.store import Kind
+from service.resources import KINDS, Kind
 
 __all__ = [
     "ARRAYS",
@@ -35,8 +35,7 @@ ARRAYS = "arrays.npz"
 METADATA = "metadata.json"
 REPORT = "report.json"
 
-_DIRS: dict[str, str] = {"dataset": "datasets", "model": "models", "policy": "policies"}
-_ID = re.compile(r"^(ds|md|po)_[0-9a-f]{16}$")
+_HEX_ID = re.compile(r"^([a-z]{2})_[0-9a-f]{16}$")
 
 
 def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
@@ -45,10 +44,12 @@ def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
     Raises:
         ValueError: ``resource_id`` is not an id SigmaQ makes (never a path from a client).
     """
-    if not _ID.match(resource_id):
-        msg = f"resource id must look like 'ds_' + 16 hex digits, got {resource_id!r}"
+    spec = KINDS[kind]
+    match = _HEX_ID.match(resource_id)
+    if match is None or match[1] != spec.prefix:
+        msg = f"{kind} id must look like '{spec.prefix}_' + 16 hex digits, got {resource_id!r}"
         raise ValueError(msg)
-    return data_dir / _DIRS[kind] / resource_id
+    return data_dir / spec.plural / resource_id
 
 
 def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:
@@ -58,7 +59,7 @@ def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:
     the row (or during a delete), so it holds nothing that was acknowledged.
     """
     removed = remove_temp_files(data_dir)
-    for sub in _DIRS.values():
+    for sub in (k.plural for k in KINDS.values()):
         parent = data_dir / sub
         if not parent.is_dir():
             continue

@@ -9,6 +9,7 @@ from typing import Any
 from service.artifacts import resource_dir
 from service.errors import Conflict, NotFound, problem_from_exception
 from service.executor import JobExecutor
+from service.resources import KINDS
 from service.store import TERMINAL, JobKind, JobRow, Kind, ResourceRow, Store, new_id, utc_now
 
 __all__ = [
@@ -20,7 +21,6 @@ __all__ = [
     "require_ready",
 ]
 
-_PLURAL = {"dataset": "datasets", "model": "models", "policy": "policies"}
 # Jobs report progress every 0.2 s; a client that waits a second sees a change.
 RETRY_AFTER = {"Retry-After": "1"}
 
@@ -93,7 +93,7 @@ def require(store: Store, kind: Kind, resource_id: str) -> ResourceRow:
     """The resource, or :class:`NotFound` naming the list endpoint to find valid ids."""
     row = store.get(kind, resource_id)
     if row is None:
-        msg = f"no {kind} with id {resource_id!r}; GET /v1/{_PLURAL[kind]} lists them"
+        msg = f"no {kind} with id {resource_id!r}; GET /v1/{KINDS[kind].plural} lists them"
         raise NotFound(msg, resource_id=resource_id)
     return row
 

@@ -25,6 +25,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
+from service.resources import JOB_PREFIX, KINDS, JobKind, Kind
+
 __all__ = [
     "SCHEMA_VERSION",
     "TERMINAL",
@@ -41,13 +43,9 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 
-Kind = Literal["dataset", "model", "policy"]
 ResourceStatus = Literal["processing", "ready", "failed"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-JobKind = Literal["ingest", "fit", "solve"]
 TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
-
-_PREFIX: dict[str, str] = {"dataset": "ds", "model": "md", "policy": "po", "job": "jb"}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
@@ -82,9 +80,10 @@ CREATE INDEX IF NOT EXISTS jobs_created ON jobs(created_at);
 """
 
 
-def new_id(kind: str) -> str:
+def new_id(kind: Kind | Literal["job"]) -> str:
     """A fresh random id with the kind's prefix, e.g. ``ds_3f9a0c2e1b7d4a65``."""
-    return f"{_PREFIX[kind]}_{secrets.token_hex(8)}"
+    prefix = JOB_PREFIX if kind == "job" else KINDS[kind].prefix
+    return f"{prefix}_{secrets.token_hex(8)}"
 
 
 def utc_now() -> str:

@@ -29,11 +29,11 @@ from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_
 from service.atomic import atomic_path, write_json, write_npz
 from service.errors import NotFound
 from service.job_context import ProgressReporter, WorkerContext
+from service.resources import TARGET_KIND
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
-from service.store import Kind, Store
+from service.store import Store
 
 __all__ = [
-    "TARGET_KIND",
     "fit_dataset_model",
     "ingest_dataset",
     "load_grid",
@@ -239,8 +239,6 @@ def load_report(data_dir: Path, policy_id: str) -> Report:
 
 
 _TASKS = {"ingest": ingest_dataset, "fit": fit_dataset_model, "solve": solve_policy}
-TARGET_KIND: dict[str, Kind] = {"ingest": "dataset", "fit": "model", "solve": "policy"}
-"""The kind of resource each kind of job produces."""
 
 
 def run_task(

@@ -13,8 +13,9 @@ import shutil
 from service.artifacts import resource_dir
 from service.errors import problem_from_exception
 from service.job_context import JobCancelled, ProgressReporter, WorkerContext, cancelled
+from service.resources import TARGET_KIND
 from service.store import Store
-from service.tasks import TARGET_KIND, run_task
+from service.tasks import run_task
 
 __all__ = ["run_job"]
 
