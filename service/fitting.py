@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import shutil
 
 from starlette.concurrency import run_in_threadpool
 
 from core.errors import SpecError
-from core.spec import Dim, DiscreteDim, EdgesDim, GridSpec, LogSpec
+from core.grid import check_cell_count
+from core.spec import GridMismatch, GridSpec, LogSpec
 from service import catalog
 from service.artifacts import resource_dir
 from service.executor import JobExecutor
@@ -21,44 +21,21 @@ from service.tasks import fit_dataset_model
 __all__ = ["accept_model", "check_grid"]
 
 
-def _bins(dim: Dim) -> int:
-    """Bins the spec fixes before seeing data (a discrete dimension without values: 1)."""
-    if isinstance(dim, EdgesDim):
-        return len(dim.edges) - 1
-    if isinstance(dim, DiscreteDim):
-        return len(dim.values) if dim.values is not None else 1
-    return dim.bins
-
-
 def check_grid(grid: GridSpec, log: LogSpec, max_cells: int) -> None:
     """Reject a grid that does not match the log's state keys or is surely too large.
 
-    Checked in the request, before any work: a grid whose bins alone exceed ``max_cells`` is
-    refused with the same wording the fit would use. Discrete dimensions without listed values
-    are sized by the data, so the fit checks those again.
+    Checked in the request, before any work, by the rules the fit applies
+    (:class:`core.spec.GridMismatch`, :func:`core.grid.cells.check_cell_count`). Discrete
+    dimensions without listed values are sized by the data, so the fit checks those again.
 
     Raises:
         SpecError: Names do not match, or the grid has more than ``max_cells`` cells.
     """
-    names = [d.name for d in grid.dims]
-    unknown = [n for n in names if n not in log.state]
-    uncovered = [s for s in log.state if s not in names]
-    problems = []
-    if unknown:
-        problems.append(f"grid dimensions {unknown!r} are not state keys of the log {log.state!r}")
-    if uncovered:
-        problems.append(f"state keys {uncovered!r} have no grid dimension")
-    if problems:
-        raise SpecError("; ".join(problems), unknown=unknown, uncovered=uncovered)
-    bins = [_bins(d) for d in grid.dims]
-    cells = math.prod(bins)
-    if cells > max_cells:
-        sizes = " x ".join(str(b) for b in bins)
-        msg = (
-            f"the grid has {cells} cells ({sizes}), more than the limit of {max_cells}; "
-            "use fewer bins"
-        )
-        raise SpecError(msg, cells=cells, limit=max_cells)
+    mismatch = GridMismatch.of(grid, log)
+    if mismatch.problems:
+        msg = "; ".join(mismatch.problems)
+        raise SpecError(msg, unknown=mismatch.unknown, uncovered=mismatch.uncovered)
+    check_cell_count([d.min_size() for d in grid.dims], max_cells)
 
 
 async def accept_model(

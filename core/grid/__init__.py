@@ -6,7 +6,7 @@
   :class:`core.spec.GridSpec` and, only when the spec needs it, the data.
 """
 
-from core.grid.cells import DEFAULT_MAX_CELLS, Dimension, Grid
+from core.grid.cells import DEFAULT_MAX_CELLS, Dimension, Grid, check_cell_count
 from core.grid.fit import DEFAULT_MAX_ACTIONS, DEFAULT_SAMPLE_SIZE, ROBUST_RANGE_QUANTILES, fit_grid
 
 __all__ = [
@@ -16,5 +16,6 @@ __all__ = [
     "ROBUST_RANGE_QUANTILES",
     "Dimension",
     "Grid",
+    "check_cell_count",
     "fit_grid",
 ]

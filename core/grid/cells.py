@@ -12,7 +12,8 @@ value exactly at the top of the range is inside (not clipped).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -21,13 +22,32 @@ from numpy.typing import ArrayLike, NDArray
 
 from core.errors import SpecError
 
-__all__ = ["DEFAULT_MAX_CELLS", "Dimension", "Grid", "Kind", "short"]
+__all__ = ["DEFAULT_MAX_CELLS", "Dimension", "Grid", "Kind", "check_cell_count", "short"]
 
 Kind = Literal["uniform", "quantile", "edges", "discrete"]
 
 DEFAULT_MAX_CELLS = 1_000_000
 """Default cap on the number of cells: 10⁶ cells × a few actions keeps the counts, the estimate
 and the DUIPI solver within a few hundred MB; beyond it the data are far too sparse anyway."""
+
+
+def check_cell_count(sizes: Sequence[int], max_cells: int) -> None:
+    """Refuse a grid of more than ``max_cells`` cells.
+
+    Args:
+        sizes: Cells per state dimension.
+        max_cells: The cap.
+
+    Raises:
+        SpecError: The product of ``sizes`` exceeds ``max_cells``.
+    """
+    n = math.prod(sizes)
+    if n > max_cells:
+        msg = (
+            f"the grid has {n} cells ({' x '.join(str(k) for k in sizes)}), "
+            f"more than the limit of {max_cells}; use fewer bins"
+        )
+        raise SpecError(msg, cells=n, limit=max_cells)
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,15 +162,7 @@ class Grid:
         if not self.dims:
             msg = "a grid needs at least one state dimension"
             raise SpecError(msg)
-        n = 1
-        for d in self.dims:
-            n *= d.size
-        if n > self.max_cells:
-            msg = (
-                f"the grid has {n} cells ({' x '.join(str(d.size) for d in self.dims)}), "
-                f"more than the limit of {self.max_cells}; use fewer bins"
-            )
-            raise SpecError(msg, cells=n, limit=self.max_cells)
+        check_cell_count([d.size for d in self.dims], self.max_cells)
         strides = np.ones(len(self.dims), dtype=np.int64)
         for k in range(len(self.dims) - 2, -1, -1):
             strides[k] = strides[k + 1] * self.dims[k + 1].size

@@ -46,6 +46,7 @@ from core.spec.log import (
     split_reference,
 )
 from core.spec.pipeline import (
+    GridMismatch,
     PipelineSpec,
     load_spec,
     parse_spec,
@@ -70,6 +71,7 @@ __all__ = [
     "EpisodesStart",
     "EstimatorSpec",
     "FrequentistSpec",
+    "GridMismatch",
     "GridSpec",
     "LogSpec",
     "MeanRewardsSpec",

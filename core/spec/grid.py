@@ -60,12 +60,20 @@ class UniformBins(SpecModel):
             raise ValueError(msg)
         return self
 
+    def min_size(self) -> int:
+        """The fewest cells this dimension can have, known before the data is read."""
+        return self.bins
+
 
 class QuantileBins(SpecModel):
     """Equal-frequency bins: edges at the ``k/bins`` quantiles of the data."""
 
     kind: Literal["quantile"] = Field(description="Bin kind.", examples=["quantile"])
     bins: int = _BINS
+
+    def min_size(self) -> int:
+        """The fewest cells this dimension can have, known before the data is read."""
+        return self.bins
 
 
 class EdgesBins(SpecModel):
@@ -90,6 +98,10 @@ class EdgesBins(SpecModel):
                 raise ValueError(msg)
         return edges
 
+    def min_size(self) -> int:
+        """The fewest cells this dimension can have, known before the data is read."""
+        return len(self.edges) - 1
+
 
 class DiscreteBins(SpecModel):
     """Integer or categorical values taken as they are, one cell per value."""
@@ -113,6 +125,13 @@ class DiscreteBins(SpecModel):
             msg = f"must be distinct, got {values!r}"
             raise ValueError(msg)
         return values
+
+    def min_size(self) -> int:
+        """The fewest cells this dimension can have, known before the data is read.
+
+        Without listed values the data decides, and has at least one.
+        """
+        return len(self.values) if self.values is not None else 1
 
 
 _NAME = Field(

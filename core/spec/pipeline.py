@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
@@ -27,7 +28,7 @@ from core.spec.grid import GridSpec
 from core.spec.log import LogSpec
 from core.spec.solve import SolveSpec, StatesStart
 
-__all__ = ["PipelineSpec", "load_spec", "parse_spec"]
+__all__ = ["GridMismatch", "PipelineSpec", "load_spec", "parse_spec"]
 
 
 class PipelineSpec(SpecModel):
@@ -65,16 +66,7 @@ class PipelineSpec(SpecModel):
     @model_validator(mode="after")
     def _check_grid_matches_log(self) -> Self:
         """Require one grid dimension per state key, and no other."""
-        names = [d.name for d in self.grid.dims]
-        unknown = [n for n in names if n not in self.log.state]
-        uncovered = [s for s in self.log.state if s not in names]
-        problems = []
-        if unknown:
-            problems.append(
-                f"grid dimensions {unknown!r} are not state keys of the log {self.log.state!r}"
-            )
-        if uncovered:
-            problems.append(f"state keys {uncovered!r} have no grid dimension")
+        problems = GridMismatch.of(self.grid, self.log).problems
         start = self.solve.start
         if isinstance(start, StatesStart) and len(start.states[0]) != len(self.log.state):
             problems.append(
@@ -84,6 +76,41 @@ class PipelineSpec(SpecModel):
         if problems:
             raise ValueError("; ".join(problems))
         return self
+
+
+@dataclass(frozen=True)
+class GridMismatch:
+    """How a grid's dimensions differ from a log's state keys (the rule is: one per key).
+
+    Attributes:
+        unknown: Grid dimensions that are not state keys of the log.
+        uncovered: State keys without a grid dimension.
+        log_state: The log's state keys.
+    """
+
+    unknown: list[str]
+    uncovered: list[str]
+    log_state: list[str]
+
+    @classmethod
+    def of(cls, grid: GridSpec, log: LogSpec) -> GridMismatch:
+        """Compare ``grid`` with ``log``."""
+        names = [d.name for d in grid.dims]
+        unknown = [n for n in names if n not in log.state]
+        uncovered = [s for s in log.state if s not in names]
+        return cls(unknown, uncovered, list(log.state))
+
+    @property
+    def problems(self) -> list[str]:
+        """One sentence per kind of mismatch; empty when the grid matches."""
+        out = []
+        if self.unknown:
+            out.append(
+                f"grid dimensions {self.unknown!r} are not state keys of the log {self.log_state!r}"
+            )
+        if self.uncovered:
+            out.append(f"state keys {self.uncovered!r} have no grid dimension")
+        return out
 
 
 def load_spec(path: str | Path) -> PipelineSpec:
