@@ -33,12 +33,10 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
     solve = body.solve_spec()
     start = solve.start
     log = LogSpec.model_validate(model.request["log"])
-    if isinstance(start, StatesStart) and len(start.states[0]) != len(log.state):
-        msg = (
-            f"start.states must have {len(log.state)} values each (one per state key "
-            f"{log.state!r}), got {len(start.states[0])}"
-        )
-        raise SpecError(msg)
+    if isinstance(start, StatesStart):
+        problem = start.width_problem(log.state, location="start")
+        if problem is not None:
+            raise SpecError(problem)
     return catalog.create_with_job(
         store,
         executor,

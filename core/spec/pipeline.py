@@ -68,11 +68,9 @@ class PipelineSpec(SpecModel):
         """Require one grid dimension per state key, and no other."""
         problems = GridMismatch.of(self.grid, self.log).problems
         start = self.solve.start
-        if isinstance(start, StatesStart) and len(start.states[0]) != len(self.log.state):
-            problems.append(
-                f"solve.start.states must have {len(self.log.state)} values each "
-                f"(one per state key), got {len(start.states[0])}"
-            )
+        if isinstance(start, StatesStart):
+            width = start.width_problem(self.log.state, location="solve.start")
+            problems += [] if width is None else [width]
         if problems:
             raise ValueError("; ".join(problems))
         return self

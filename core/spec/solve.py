@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Annotated, Any, Literal, Self
 
 from pydantic import (
@@ -63,6 +64,21 @@ class StatesStart(SpecModel):
             msg = f"weights must be ≥ 0 with a positive sum, got {self.weights!r}"
             raise ValueError(msg)
         return self
+
+    def width_problem(self, state_keys: Sequence[str], *, location: str) -> str | None:
+        """Why the states do not fit a log with ``state_keys``, or None when they do.
+
+        Args:
+            state_keys: The log's state keys (one value per key in every state).
+            location: Where this start sits, prefixed to the message (``"solve.start"``).
+        """
+        width = len(self.states[0])
+        if width == len(state_keys):
+            return None
+        return (
+            f"{location}.states must have {len(state_keys)} values each (one per state key "
+            f"{list(state_keys)!r}), got {width}"
+        )
 
 
 StartSpec = Annotated[EpisodesStart | UniformStart | StatesStart, Field(discriminator="kind")]

@@ -188,7 +188,8 @@ ERRORS = [
     (
         [_set("solve/start", {"kind": "states", "states": [[1.0, 2.0]]})],
         [
-            "(top level): solve.start.states must have 4 values each (one per state key), got 2",
+            "(top level): solve.start.states must have 4 values each (one per state key "
+            "['drum_pressure', 'drum_level', 'steam_flow', 'feedwater_temp']), got 2",
         ],
     ),
     (
