@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from core.errors import SpecError
-from core.estimators import DirichletTransitions, MeanRewards, fit
+from core.estimate import DirichletTransitions, MeanRewards, fit
 from core.pipeline import FittedModel, act, fit_model, solve_model
 from core.spec import EstimatorSpec, GridSpec, LogSpec, PipelineSpec, SolveSpec, parse_spec
 
@@ -31,7 +31,7 @@ TABLE1 = {
 
 
 def _table1_frame() -> pd.DataFrame:
-    """The paper's Table 1 data (NOTES.md) as canonical transitions, one episode per row."""
+    """The paper's Table 1 data (docs/decisions.md#d13) as canonical transitions, one per row."""
     s = [1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2]
     a = [1, 1, 2, 2, 1, 1, 1, 2, 2, 2]
     r = [1.35, 1, 1, 1, 1, 1, 0, 0, 1, -1]
