@@ -1,4 +1,4 @@
-"""The ``sigmaq`` command line: ``solve`` a log, ``serve`` the HTTP API, write the ``openapi``.
+"""The ``sigmaq`` command line: ``solve``, ``report`` (as HTML), ``serve``, ``openapi``.
 
 Exit codes: 0 success; 2 bad input (any :class:`~core.errors.CoreError`, an invalid
 configuration, bad arguments) with a one-line message on stderr and no traceback; 1 an
@@ -80,6 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     solve.add_argument("--out", type=Path, help="write the report JSON here (default stdout)")
     solve.add_argument("--table", type=Path, help="also write the policy table as CSV here")
+    solve.add_argument("--html", type=Path, help="also write the HTML review page here")
     solve.add_argument(
         "--holdout",
         type=float,
@@ -89,6 +90,10 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--seed", type=int, default=0, help="seed of the hold-out (default 0)")
     solve.add_argument("--max-cells", type=int, help="cap on the number of grid cells")
     solve.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+
+    report = sub.add_parser("report", help="render a report JSON as the HTML review page")
+    report.add_argument("report", type=Path, metavar="REPORT", help="a report JSON file")
+    report.add_argument("--html", type=Path, required=True, help="write the page here")
 
     serve = sub.add_parser("serve", help="run the HTTP API")
     serve.add_argument("--host", help="address to bind (default from SIGMAQ_HOST, 127.0.0.1)")
@@ -123,6 +128,10 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         _write(args.out, text)
     if args.table is not None:
         _write(args.table, policy_table(report))
+    if args.html is not None:
+        from service.report_html import render_report
+
+        _write(args.html, render_report(report, source=args.log.name))
     if not args.quiet:
         for sol in report.solutions:
             s = sol.summary
@@ -145,6 +154,27 @@ def _write(path: Path, text: str) -> None:
     except OSError as error:
         msg = f"cannot write {str(path)!r}: {error.strerror or error}"
         raise CoreError(msg, file=str(path)) from None
+
+
+def _report(args: argparse.Namespace) -> int:
+    from core.report import Report
+    from service.report_html import render_report
+
+    try:
+        report = Report.model_validate_json(args.report.read_bytes())
+    except OSError as error:
+        msg = f"cannot read {str(args.report)!r}: {error.strerror or error}"
+        raise CoreError(msg, file=str(args.report)) from None
+    except pydantic.ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(map(str, first["loc"])) or "the document"
+        msg = (
+            f"{str(args.report)!r} is not a SigmaQ report ({error.error_count()} problem(s); "
+            f"{where}: {first['msg']})"
+        )
+        raise CoreError(msg, file=str(args.report)) from None
+    _write(args.html, render_report(report, source=args.report.name))
+    return EXIT_OK
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -191,6 +221,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _solve(args, out, err)
+        if args.command == "report":
+            return _report(args)
         if args.command == "serve":
             return _serve(args)
         return _openapi(args, out)

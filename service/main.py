@@ -17,6 +17,7 @@ from fastapi.responses import JSONResponse
 
 from service.artifacts import remove_orphans
 from service.auth import require_api_key
+from service.docs import install_docs
 from service.errors import install_handlers, problem
 from service.executor import make_executor
 from service.limits import BodyLimitMiddleware
@@ -84,9 +85,11 @@ def create_app(settings: Settings) -> FastAPI:
         description=_DESCRIPTION,
         lifespan=lifespan,
         openapi_url="/openapi.json" if open_docs else None,
-        docs_url="/docs" if open_docs else None,
-        redoc_url="/redoc" if open_docs else None,
+        docs_url=None,  # install_docs serves them without a CDN
+        redoc_url=None,
     )
+    if open_docs:
+        install_docs(app)
     app.state.settings = settings
     app.state.store = store
     app.state.executor = executor

@@ -24,7 +24,14 @@ from service.schemas import (
 from service.store import ResourceRow, Store, new_id
 from service.tasks import load_grid, load_report, load_report_bytes
 
-__all__ = ["accept_policy", "policy_actions", "policy_csv", "policy_json", "report_bytes"]
+__all__ = [
+    "accept_policy",
+    "policy_actions",
+    "policy_csv",
+    "policy_json",
+    "report_bytes",
+    "report_html",
+]
 
 
 def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) -> ResourceRow:
@@ -90,6 +97,20 @@ def report_bytes(store: Store, data_dir: Path, policy_id: str) -> bytes:
     """The stored report JSON of a solved policy."""
     _ready(store, policy_id)
     return load_report_bytes(data_dir, policy_id)
+
+
+@functools.lru_cache(maxsize=4)
+def _html(data_dir: Path, policy_id: str) -> str:
+    # Drawing the plots takes a good part of a second and the report never changes.
+    from service.report_html import render_report
+
+    return render_report(_report(data_dir, policy_id), source=f"policy {policy_id}")
+
+
+def report_html(store: Store, data_dir: Path, policy_id: str) -> str:
+    """The HTML review page of a solved policy (:func:`service.report_html.render_report`)."""
+    _ready(store, policy_id)
+    return _html(data_dir, policy_id)
 
 
 def policy_json(store: Store, data_dir: Path, policy_id: str) -> PolicyTable:

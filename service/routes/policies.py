@@ -11,6 +11,7 @@ import json
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response, status
+from fastapi.responses import HTMLResponse
 from fastapi.routing import APIRoute
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -72,6 +73,16 @@ def get_policy(policy_id: str, store: StoreDep, settings: SettingsDep) -> Respon
     """Get the policy's report (the same Report that 'sigmaq solve' writes)."""
     body = solving.report_bytes(store, settings.data_dir, policy_id)
     return Response(body, media_type="application/json")
+
+
+@router.get(
+    "/{policy_id}/report.html",
+    response_class=HTMLResponse,
+    responses={**_NOT_READY, 200: {"content": {"text/html": {}}}},
+)
+def get_policy_report_html(policy_id: str, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
+    """Get the policy's report as one self-contained HTML page (inline SVG plots, no CDN)."""
+    return HTMLResponse(solving.report_html(store, settings.data_dir, policy_id))
 
 
 @router.get("/{policy_id}/status", response_model=PolicyPublic, responses=_NOT_FOUND)
