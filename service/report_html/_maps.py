@@ -124,8 +124,8 @@ def project(
 
     Returns:
         ``(mean, total)``, both of shape ``(ny, nx)`` (``ny`` = 1 on a one-dimensional map):
-        the ``weights``-weighted mean of ``values`` over the other dimensions (NaN where the
-        weights add to 0) and the sum of ``weights``.
+        the ``weights``-weighted mean of the defined ``values`` over the other dimensions
+        (NaN where their weights add to 0) and the sum of all ``weights``.
     """
     nx = axes.shape[axes.x]
     ny = 1 if axes.y is None else axes.shape[axes.y]
@@ -134,10 +134,11 @@ def project(
     ok = ~np.isnan(values) & (weights > 0)
     total = np.zeros((ny, nx))
     np.add.at(total, (iy, ix), weights)
-    weighted = np.zeros((ny, nx))
+    weighted, defined = np.zeros((ny, nx)), np.zeros((ny, nx))
     np.add.at(weighted, (iy[ok], ix[ok]), (values * weights)[ok])
+    np.add.at(defined, (iy[ok], ix[ok]), weights[ok])
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(total > 0, weighted / total, np.nan)
+        mean = np.where(defined > 0, weighted / defined, np.nan)
     return mean, total
 
 

@@ -34,7 +34,7 @@ def _svg(fig: Figure, name: str) -> str:
     """``fig`` as an ``<svg>`` element (no XML prolog), with ids salted by ``name``."""
     out = io.StringIO()
     with _LOCK, mpl.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
-        fig.savefig(out, format="svg", metadata={"Date": None}, bbox_inches="tight")
+        fig.savefig(out, format="svg", metadata={"Date": None})
     text = out.getvalue()
     return text[text.index("<svg") :]
 
