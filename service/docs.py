@@ -8,9 +8,10 @@ is not used, since our app decides itself whether the pages exist (they are off 
 
 from __future__ import annotations
 
+import functools
 from importlib import resources
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Response
 from fastapi.openapi.docs import (
     get_redoc_html,
     get_swagger_ui_html,
@@ -22,11 +23,29 @@ from fastapi.staticfiles import StaticFiles
 __all__ = ["ASSETS_URL", "install_docs"]
 
 ASSETS_URL = "/docs-assets"
+_REDOC_LOGO = b"https://cdn.redoc.ly/redoc/logo-mini.svg"
+
+
+@functools.cache
+def _redoc_bundle() -> bytes:
+    """Redoc's bundle with its one remote reference, the sidebar's logo, made local.
+
+    Redoc draws "API docs by Redocly" with a logo from its CDN (an ``<img>``, no option turns
+    it off); offline that is a failed request and a console error. Our favicon stands in.
+    """
+    bundle = (resources.files("fastapi_offline") / "static" / "redoc.standalone.js").read_bytes()
+    return bundle.replace(_REDOC_LOGO, f"{ASSETS_URL}/favicon.png".encode())
 
 
 def install_docs(app: FastAPI, *, openapi_url: str = "/openapi.json") -> None:
     """Add ``/docs``, its OAuth2 redirect page and ``/redoc`` to ``app``, all assets local."""
     static = resources.files("fastapi_offline") / "static"
+
+    # Before the mount, so that this route answers for the file.
+    @app.get(f"{ASSETS_URL}/redoc.standalone.js", include_in_schema=False)
+    def redoc_bundle() -> Response:
+        return Response(_redoc_bundle(), media_type="text/javascript; charset=utf-8")
+
     app.mount(ASSETS_URL, StaticFiles(directory=str(static)), name="docs-assets")
     redirect_url = "/docs/oauth2-redirect"
 
