@@ -121,7 +121,7 @@ def departure_map(report: Report, solution: Solution, axes: MapAxes) -> str:
         shift,
         total,
         name=f"departure-{solution.xi:g}",
-        label="probability shift ½Σ|π − π_b|",
+        label="probability shift",
         log=False,
     )
 
@@ -171,6 +171,12 @@ def model_check_plot(check: ModelCheckInfo) -> str | None:
     ]
     fig = _figure(6.4, 2.0)
     ax = fig.add_subplot()
+    if check.tail:
+        # The check allows truncated returns this much on top of the statistical intervals.
+        tail = check.tail
+        ax.barh(0, 2 * tail, left=check.predicted - tail, height=0.35, color=_NO_DATA,
+                label=f"truncation allowance ± {tail:.3g}")  # fmt: skip
+        ax.legend(fontsize="small", loc="lower right")
     for k, (_, mid, half, color) in enumerate(rows):
         ax.errorbar(mid, k, xerr=half, fmt="o", color=color, capsize=6, lw=2)
         ax.annotate(f"{mid:.4g} ± {half:.3g}", (mid, k), xytext=(0, 8), textcoords="offset points",

@@ -48,6 +48,9 @@ def _expected_headlines(report: Report) -> list[str]:
         gain = s.summary.solved.guaranteed - s.summary.behaviour.expected
         if s.xi < 0:
             what = "optimistic (ξ < 0), no guarantee"
+        elif s.xi == 0:
+            what = f"{'better' if gain > 0 else 'not better'} than today's operation in expectation"
+            what += " (ξ = 0, no margin)"
         elif gain > 0:
             what = "guaranteed better than today's operation"
         else:

@@ -124,6 +124,9 @@ def test_without_an_improvement_block_the_headline_compares_the_guaranteed_value
         gain = s.summary.solved.guaranteed - s.summary.behaviour.expected
         if s.xi < 0:
             expected = "optimistic (ξ < 0), no guarantee"
+        elif s.xi == 0:
+            better = "better" if gain > 0 else "not better"
+            expected = f"{better} than today's operation in expectation (ξ = 0, no margin)"
         elif gain > 0:
             expected = "guaranteed better than today's operation"
         else:
@@ -164,7 +167,7 @@ def test_an_improvement_block_becomes_the_verdict(table1: Report) -> None:
     assert "Held-out check: not-validated." in words
     assert "17 open 0.125" in words
     verdicts = [a["data-verdict"] for t, a in page.tags if "data-verdict" in a]
-    assert verdicts == ["collect-more-data", "better", "optimistic"]
+    assert verdicts == ["collect-more-data", "expected-better", "optimistic"]
 
 
 @pytest.mark.parametrize(
