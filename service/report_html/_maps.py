@@ -154,10 +154,14 @@ def frontier(total: NDArray[np.float64]) -> NDArray[np.bool_]:
 
 
 def departures(report: Report, solution: Solution, limit: int = 12) -> list[Departure]:
-    """The cells where the policy changes the most operated decisions (visits × shift)."""
+    """The cells where the policy changes the most operated decisions (visits × shift).
+
+    Cells where it changes less than 1 % of the decisions are left out.
+    """
     arrays = cell_arrays(solution)
-    weight = np.nan_to_num(arrays.shift) * arrays.visits
-    order = [int(i) for i in np.argsort(-weight, kind="stable") if weight[i] > 1e-12][:limit]
+    shift = np.nan_to_num(arrays.shift)
+    weight = shift * arrays.visits
+    order = [int(i) for i in np.argsort(-weight, kind="stable") if shift[i] >= 0.01][:limit]
     labels = [a.label if a.label is not None else f"{a.value:g}" for a in report.actions]
     rows = []
     for i in order:

@@ -85,11 +85,14 @@ def _map(
     ax = fig.add_subplot()
     ax.set_facecolor(_NO_DATA)
     masked = np.ma.masked_invalid(np.where(total > 0, grid, np.nan))
-    if log and masked.count():
-        norm = LogNorm(vmin=max(float(masked.min()), 1.0), vmax=max(float(masked.max()), 1.0))
+    top = float(masked.max()) if masked.count() else 1.0
+    if log and top >= 10 * max(float(masked.min()), 1.0):
+        norm = LogNorm(vmin=max(float(masked.min()), 1.0), vmax=top)
         mesh = ax.pcolormesh(masked, cmap="viridis", norm=norm, edgecolors="white", lw=0.5)
     else:
-        mesh = ax.pcolormesh(masked, cmap="viridis", vmin=0, vmax=1, edgecolors="white", lw=0.5)
+        # Counts within a factor of 10 of each other read better on a linear scale from 0.
+        vmax = top if log else 1.0
+        mesh = ax.pcolormesh(masked, cmap="viridis", vmin=0, vmax=vmax, edgecolors="white", lw=0.5)
     fig.colorbar(mesh, ax=ax, label=label)
     for y, x in zip(*np.nonzero(frontier(total)), strict=True):
         ax.add_patch(
@@ -156,7 +159,7 @@ def action_plot(report: Report, solutions: Sequence[Solution]) -> str:
     ax.set_ylabel("share of decisions")
     ax.set_ylim(0, 1)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the bars
     return _svg(fig, "actions")
 
 
