@@ -85,9 +85,9 @@ def _map(
     ax = fig.add_subplot()
     ax.set_facecolor(_NO_DATA)
     masked = np.ma.masked_invalid(np.where(total > 0, grid, np.nan))
-    top = float(masked.max()) if masked.count() else 1.0
-    if log and top >= 10 * max(float(masked.min()), 1.0):
-        norm = LogNorm(vmin=max(float(masked.min()), 1.0), vmax=top)
+    low, top = (float(masked.min()), float(masked.max())) if masked.count() else (1.0, 1.0)
+    if log and top >= 10 * max(low, 1.0):
+        norm = LogNorm(vmin=max(low, 1.0), vmax=top)
         mesh = ax.pcolormesh(masked, cmap="viridis", norm=norm, edgecolors="white", lw=0.5)
     else:
         # Counts within a factor of 10 of each other read better on a linear scale from 0.

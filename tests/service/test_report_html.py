@@ -213,6 +213,20 @@ def test_the_record_holds_the_spec_the_data_summary_and_the_version(
     assert re.search(r"sigmaq \d+\.\d+", words)
 
 
+def test_a_solution_without_any_visit_still_renders_every_plot(table1: Report) -> None:
+    def empty(s: Solution) -> Solution:
+        cells = [
+            c.model_copy(update={"visits": 0, "action_visits": [0] * len(c.action_visits)})
+            for c in s.cells
+        ]
+        return s.model_copy(update={"cells": cells})
+
+    report = table1.model_copy(update={"solutions": [empty(s) for s in table1.solutions]})
+    page = _Page(render_report(report))
+    assert len(page.svgs) == 6
+    assert page.words.count("The policy does what the operators do in every visited cell.") == 3
+
+
 def test_the_behaviour_policy_and_the_shift_are_read_from_the_visits(table1: Report) -> None:
     # Table 1's data: in state 1, action 1 was tried 2 times and action 2 3 times (NOTES.md).
     solution = table1.solutions[0]
