@@ -10,5 +10,17 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
 """
 
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
+from core.improvement._guaranteed import (
+    GuaranteedImprovement,
+    guaranteed_improvement,
+    guaranteed_improvements,
+)
 
-__all__ = ["Batch", "Improvement", "empirical_behaviour"]
+__all__ = [
+    "Batch",
+    "GuaranteedImprovement",
+    "Improvement",
+    "empirical_behaviour",
+    "guaranteed_improvement",
+    "guaranteed_improvements",
+]

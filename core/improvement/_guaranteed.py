@@ -1,0 +1,395 @@
+"""SigmaQ's safe policy improvement: the policy with the best *guaranteed* gain over today.
+
+The method, in four steps (decisions and measurements: docs/decisions.md, bench/README.md):
+
+1. **Model.** :func:`~core.improvement._model.fit_observed`: a Dirichlet prior on the observed
+   successors only, rewards per (s, a, s'), untried pairs a pessimistic equivariant self-loop.
+2. **Candidates.** Π≤b-SPIBB policies (:mod:`~core.improvement._candidates`) for a ladder of
+   thresholds N∧: pairs seen fewer than N∧ times keep at most the operators' probability.
+3. **Score.** Each candidate's improvement ``ΔV = V^π(d0) − V^πb(d0)`` is scored by its
+   lower confidence bound ``E[ΔV] − ξ_K σ(ΔV)``, with the first-order σ of one adjoint solve
+   (:mod:`~core.improvement._adjoint`) including the error of the estimated behaviour policy.
+   ``ξ_K = Φ⁻¹(1 − (1 − Φ(ξ))/K)`` is the union-bound correction for choosing among K
+   candidates. With ``holdout > 0`` the candidates are built on one part of the log and scored
+   on the rest (time blocks or whole episodes), so the bound is not computed on the data that
+   shaped the policy.
+4. **Verdict.** ``deploy`` the best candidate if its bound is positive; otherwise keep today's
+   operation (ΔV = 0 exactly) with ``collect-more-data`` when the best candidate is expected
+   to improve but cannot guarantee it (with the pairs whose data would raise its bound most),
+   else ``not-better``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import norm
+
+from core import Estimate
+from core.improvement._adjoint import ImprovementMoments, improvement_moments, policy_values
+from core.improvement._batch import Batch, Improvement, empirical_behaviour
+from core.improvement._candidates import spibb_policy
+from core.improvement._model import fallback_reward, fit_observed
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "DEFAULT_PESSIMISM",
+    "DEFAULT_THRESHOLDS",
+    "Candidate",
+    "GuaranteedImprovement",
+    "guaranteed_improvement",
+    "guaranteed_improvements",
+]
+
+DEFAULT_THRESHOLDS: tuple[int, ...] = (1, 2, 3, 5, 10, 20, 50, 100, 200)
+"""The N∧ ladder of the candidate family (counts of a pair below which π ≤ π_b there)."""
+
+DEFAULT_ALPHA = 0.5
+"""Prior concentration per observed successor (measured: docs/decisions.md)."""
+
+DEFAULT_PESSIMISM = 0.5
+"""β of the unseen-successor allowance (measured: docs/decisions.md)."""
+
+_TOP_PAIRS = 10
+_HOLDOUT_BLOCKS = 10
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate's score.
+
+    Attributes:
+        threshold: Its N∧.
+        expected: E[ΔV] on the scoring model, less the unseen-successor allowance.
+        sigma: σ(ΔV).
+        guaranteed: ``expected − ξ_K · sigma``.
+    """
+
+    threshold: int
+    expected: float
+    sigma: float
+    guaranteed: float
+
+
+@dataclass(frozen=True, eq=False)
+class GuaranteedImprovement:
+    """SigmaQ's answer for one ξ: the policy to run and its claim about ΔV over today.
+
+    Attributes:
+        policy: Shape ``(S, A)``; the recommended policy. In ``deferred`` cells it is the
+            operators' estimated distribution π̂_b and means "let the operators act".
+        expected: E[ΔV] of the recommendation (0 when today's operation is kept).
+        sigma: σ(ΔV) (0 when kept).
+        guaranteed: The lower bound ``expected − ξ_K σ`` (0 when kept).
+        probability: P(ΔV > 0) ``= Φ(expected/σ)``; 0 when kept (ΔV = 0 exactly).
+        verdict: ``"deploy"``, ``"not-better"`` or ``"collect-more-data"``.
+        xi: The requested ξ.
+        xi_corrected: ξ_K, the ξ the bound uses after the selection correction.
+        threshold: N∧ of the recommendation (None when today's operation is kept).
+        deferred: Shape ``(S,)``; cells where the policy defers to the operators.
+        visits: Shape ``(S, A)``; logged transitions per pair (whole log).
+        best: The best candidate's score, whether or not it was deployed (None if no
+            candidate differs from π_b).
+        collect_more_data: Up to 10 ``(cell, action, share)`` with the largest shares of the
+            best candidate's Var ΔV: where more data would raise its bound most.
+        candidates: Every candidate's score.
+    """
+
+    policy: NDArray[np.float64]
+    expected: float
+    sigma: float
+    guaranteed: float
+    probability: float
+    verdict: str
+    xi: float
+    xi_corrected: float
+    threshold: int | None
+    deferred: NDArray[np.bool_]
+    visits: NDArray[np.float64]
+    best: Candidate | None
+    collect_more_data: list[tuple[int, int, float]] = field(default_factory=list)
+    candidates: list[Candidate] = field(default_factory=list)
+
+    def to_improvement(self) -> Improvement:
+        """The shared :class:`~core.improvement.Improvement` contract."""
+        return Improvement(
+            policy=self.policy,
+            expected=self.expected,
+            sigma=self.sigma,
+            guaranteed=self.guaranteed,
+            probability=self.probability,
+            verdict=self.verdict,
+        )
+
+
+def _corrected_xi(xi: float, k: int) -> float:
+    """``Φ⁻¹(1 − (1 − Φ(ξ))/K)``: each of K bounds at the level that keeps their union at ξ."""
+    if k <= 1:
+        return xi
+    return float(norm.isf(norm.sf(xi) / k))
+
+
+def _split(batch: Batch, holdout: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Masks (build, score) of the transitions: whole episodes, else time blocks.
+
+    Every ``1/holdout``-th unit goes to scoring, spread over the log so that both parts see
+    the same drift of operation; a single continuing episode is cut into
+    ``_HOLDOUT_BLOCKS`` consecutive time blocks (the cut breaks only ~10 transitions' worth
+    of dependence).
+    """
+    n = batch.n_transitions
+    episodes = np.unique(batch.episode)
+    if episodes.size >= 2 * _HOLDOUT_BLOCKS:
+        unit = np.searchsorted(episodes, batch.episode)
+        n_units = episodes.size
+    else:
+        n_units = _HOLDOUT_BLOCKS
+        unit = np.arange(n) * n_units // max(n, 1)
+    period = max(2, round(1.0 / holdout))
+    score = (unit % period) == period - 1
+    return ~score, score
+
+
+def _unseen_allowance(
+    estimate: Estimate, mom: ImprovementMoments, pessimism: float, gamma: float, r_min: float
+) -> float:
+    """First-order loss if the new policy's *extra* visits met unseen successors at their worst.
+
+    A pair tried N times may still have successors never seen, with mass ~ β/(N + β)
+    (a Good–Turing-like allowance; β = ``pessimism``). Sent to the worst cell the log acts in
+    at the worst continuing reward (``r_min + γ min V^π``, the untried pairs' fallback), the
+    pair's backup ``Q^π(s, a)`` would drop by ``β/(N + β) (Q^π(s, a) − r_min − γ min V^π)``.
+    Only the occupancy the new policy adds over the operators', ``(w_π − w_b)⁺``, is charged:
+    the operators' own visits are what the log measured, and avoiding a thin pair must not
+    count as an improvement. Both terms of the difference move alike under a reward shift
+    (by ``c/(1−γ)``, terminating steps included) and scale with the rewards: the allowance
+    is shift-invariant and scale-equivariant.
+    """
+    if pessimism == 0:
+        return 0.0
+    new = mom.new
+    s = estimate.n_states
+    acted = estimate.visits.reshape(s, -1).sum(axis=1) > 0
+    floor = float(new.v[acted].min()) if acted.any() else float(new.v.min())
+    worst = r_min + gamma * floor
+    tried = estimate.visits > 0
+    drop = np.where(
+        tried, pessimism / (estimate.visits + pessimism) * np.maximum(new.q - worst, 0.0), 0.0
+    )
+    extra = np.maximum(new.weight - mom.old.weight, 0.0)
+    return float((extra * drop).sum())
+
+
+def _deferred_cells(
+    policy: NDArray[np.float64], behaviour: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Cells where ``policy`` is the operators' own distribution: control goes back to them."""
+    return np.asarray(np.all(np.abs(policy - behaviour) <= 1e-12, axis=1))
+
+
+def guaranteed_improvements(
+    batch: Batch,
+    *,
+    gamma: float,
+    xis: list[float],
+    behaviour: NDArray[np.float64] | None = None,
+    start: NDArray[np.float64] | None = None,
+    alpha: float = DEFAULT_ALPHA,
+    thresholds: tuple[int, ...] = DEFAULT_THRESHOLDS,
+    holdout: float = 0.0,
+    pessimism: float = DEFAULT_PESSIMISM,
+) -> list[GuaranteedImprovement]:
+    """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
+
+    The entry point for a pipeline: give the log as a :class:`Batch` on a grid of S cells,
+    γ, the start distribution and the list of ξ; one answer per ξ, in that order. The
+    candidates and their moments are computed once and scored for every ξ.
+
+    Args:
+        batch: The logged transitions.
+        gamma: Discount in (0, 1).
+        xis: Confidence levels ξ ≥ 0 (the bound holds with probability Φ(ξ) nominally).
+        behaviour: Shape ``(S, A)``; the operators' policy if known exactly (then its
+            estimation error is 0); default π̂_b from the log.
+        start: Shape ``(S,)``; the start distribution d0 (default: the cells where the log's
+            episodes start, by frequency).
+        alpha: The prior's concentration per observed successor (:func:`fit_observed`).
+        thresholds: The N∧ ladder of the candidates.
+        holdout: Fraction of the log held out for scoring, in [0, 0.5]; 0 scores on the
+            whole log (the default: the allowance below keeps it calibrated, and holding
+            out halves the data behind the policy; measured in docs/decisions.md).
+        pessimism: β of the unseen-successor allowance (:func:`_unseen_allowance`), ≥ 0.
+
+    Returns:
+        One :class:`GuaranteedImprovement` per ξ.
+    """
+    if not 0.0 < gamma < 1.0:
+        msg = f"gamma must lie in (0, 1), got {gamma!r}"
+        raise ValueError(msg)
+    if not 0.0 <= holdout <= 0.5:
+        msg = f"holdout must lie in [0, 0.5], got {holdout!r}"
+        raise ValueError(msg)
+    d0 = _start_distribution(batch) if start is None else np.asarray(start, dtype=np.float64)
+    build, score = (
+        _split(batch, holdout) if holdout > 0 else (np.ones(batch.n_transitions, bool),) * 2
+    )
+    build_batch, score_batch = batch.select(build), batch.select(score)
+    known = behaviour is not None
+    pi_build = np.asarray(behaviour) if known else empirical_behaviour(build_batch)
+    pi_score = np.asarray(behaviour) if known else empirical_behaviour(score_batch)
+    n_score = _pair_visits(score_batch)
+    cell_visits = None if known else n_score.sum(axis=1)
+
+    score_counts = score_batch.counts()
+    r_min = fallback_reward(score_counts, gamma)
+    model_build = fit_observed(build_batch.counts(), alpha=alpha, gamma=gamma)
+    model_score = (
+        fit_observed(score_counts, alpha=alpha, gamma=gamma) if holdout > 0 else model_build
+    )
+    n_build = model_build.visits.reshape(batch.n_states, batch.n_actions)
+    old = policy_values(model_score, pi_score, gamma=gamma, start=d0)
+
+    scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]]
+    scored = []
+    seen: list[NDArray[np.float64]] = []
+    for threshold in sorted({int(t) for t in thresholds}):
+        policy = spibb_policy(model_build, pi_build, n_build < threshold, gamma=gamma)
+        deferred = _deferred_cells(policy, pi_build)
+        if deferred.all() or any(np.array_equal(policy, p) for p in seen):
+            continue
+        seen.append(policy)
+        acting = np.where(deferred[:, None], pi_score, policy)
+        mom = improvement_moments(
+            model_score,
+            acting,
+            pi_score,
+            gamma=gamma,
+            start=d0,
+            behaviour_visits=cell_visits,
+            deferred=deferred,
+            old=old,
+        )
+        expected = mom.expected - _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
+        cand = Candidate(threshold, expected, mom.sigma, math.nan)
+        scored.append((cand, policy, deferred, mom.pair_variance))
+
+    full_behaviour = np.asarray(behaviour) if known else empirical_behaviour(batch)
+    visits = _pair_visits(batch)
+    return [_decide(scored, xi, full_behaviour, visits, n_states=batch.n_states) for xi in xis]
+
+
+def guaranteed_improvement(
+    batch: Batch,
+    *,
+    gamma: float,
+    xi: float,
+    behaviour: NDArray[np.float64] | None = None,
+    start: NDArray[np.float64] | None = None,
+    alpha: float = DEFAULT_ALPHA,
+    thresholds: tuple[int, ...] = DEFAULT_THRESHOLDS,
+    holdout: float = 0.0,
+    pessimism: float = DEFAULT_PESSIMISM,
+) -> Improvement:
+    """SigmaQ's method with the signature of the reference methods (one ξ).
+
+    See :func:`guaranteed_improvements` for the arguments; returns the shared contract.
+    """
+    return guaranteed_improvements(
+        batch,
+        gamma=gamma,
+        xis=[xi],
+        behaviour=behaviour,
+        start=start,
+        alpha=alpha,
+        thresholds=thresholds,
+        holdout=holdout,
+        pessimism=pessimism,
+    )[0].to_improvement()
+
+
+def _decide(
+    scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]],
+    xi: float,
+    behaviour: NDArray[np.float64],
+    visits: NDArray[np.float64],
+    *,
+    n_states: int,
+) -> GuaranteedImprovement:
+    xi_k = _corrected_xi(xi, len(scored))
+    ranked = [
+        (
+            replace(c, guaranteed=c.expected - xi_k * c.sigma),
+            policy,
+            deferred,
+            pair,
+        )
+        for c, policy, deferred, pair in scored
+    ]
+    candidates = [r[0] for r in ranked]
+    keep = GuaranteedImprovement(
+        policy=behaviour,
+        expected=0.0,
+        sigma=0.0,
+        guaranteed=0.0,
+        probability=0.0,
+        verdict="not-better",
+        xi=xi,
+        xi_corrected=xi_k,
+        threshold=None,
+        deferred=np.ones(n_states, dtype=bool),
+        visits=visits,
+        best=None,
+        candidates=candidates,
+    )
+    if not ranked:
+        return keep
+    # Best bound first; among equal bounds the larger N∧ (closer to the operators).
+    best, policy, deferred, pair = max(ranked, key=lambda r: (r[0].guaranteed, r[0].threshold))
+    if best.guaranteed > 0:
+        return GuaranteedImprovement(
+            policy=np.where(deferred[:, None], behaviour, policy),
+            expected=best.expected,
+            sigma=best.sigma,
+            guaranteed=best.guaranteed,
+            probability=float(norm.cdf(best.expected / best.sigma)) if best.sigma > 0 else 1.0,
+            verdict="deploy",
+            xi=xi,
+            xi_corrected=xi_k,
+            threshold=best.threshold,
+            deferred=deferred,
+            visits=visits,
+            best=best,
+            candidates=candidates,
+        )
+    verdict = "collect-more-data" if best.expected > 0 else "not-better"
+    top = _top_pairs(pair) if verdict == "collect-more-data" else []
+    return replace(keep, verdict=verdict, best=best, collect_more_data=top)
+
+
+def _top_pairs(pair: NDArray[np.float64]) -> list[tuple[int, int, float]]:
+    total = float(pair.sum())
+    if total <= 0:
+        return []
+    flat = np.argsort(-pair, axis=None, kind="stable")[:_TOP_PAIRS]
+    a = pair.shape[1]
+    return [
+        (int(i // a), int(i % a), float(pair.flat[i] / total)) for i in flat if pair.flat[i] > 0
+    ]
+
+
+def _pair_visits(batch: Batch) -> NDArray[np.float64]:
+    n = np.zeros((batch.n_states, batch.n_actions))
+    np.add.at(n, (batch.state, batch.action), 1.0)
+    return n
+
+
+def _start_distribution(batch: Batch) -> NDArray[np.float64]:
+    """The cells where the log's episodes start, by frequency (shape ``(S,)``)."""
+    first = np.ones(batch.n_transitions, dtype=bool)
+    first[1:] = batch.episode[1:] != batch.episode[:-1]
+    d0 = np.bincount(batch.state[first], minlength=batch.n_states).astype(np.float64)
+    out: NDArray[np.float64] = d0 / d0.sum()
+    return out
