@@ -64,12 +64,14 @@ class Candidate:
     Attributes:
         threshold: Its N∧.
         expected: E[ΔV] on the scoring model, less the unseen-successor allowance.
+        allowance: That allowance (what thin data may still hide; ≥ 0).
         sigma: σ(ΔV).
         guaranteed: ``expected − ξ_K · sigma``.
     """
 
     threshold: int
     expected: float
+    allowance: float
     sigma: float
     guaranteed: float
 
@@ -272,8 +274,8 @@ def guaranteed_improvements(
             deferred=deferred,
             old=old,
         )
-        expected = mom.expected - _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
-        cand = Candidate(threshold, expected, mom.sigma, math.nan)
+        allowance = _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
+        cand = Candidate(threshold, mom.expected - allowance, allowance, mom.sigma, math.nan)
         scored.append((cand, policy, deferred, mom.pair_variance))
 
     full_behaviour = np.asarray(behaviour) if known else empirical_behaviour(batch)
@@ -364,7 +366,9 @@ def _decide(
             best=best,
             candidates=candidates,
         )
-    verdict = "collect-more-data" if best.expected > 0 else "not-better"
+    # More data helps when the model expects a gain that thin data (the allowance) or the
+    # spread (σ) keeps from being guaranteed.
+    verdict = "collect-more-data" if best.expected + best.allowance > 0 else "not-better"
     top = _top_pairs(pair) if verdict == "collect-more-data" else []
     return replace(keep, verdict=verdict, best=best, collect_more_data=top)
 
