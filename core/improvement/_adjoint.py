@@ -49,6 +49,7 @@ __all__ = [
 # iteration (the same threshold as core.solvers' evaluation).
 _DIRECT_MAX_STATES = 20_000
 _ITERATION_RTOL = 1e-11
+_DENSE_MAX_STATES = 200
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,13 +120,21 @@ class _PolicySystem:
         self.c = op.col_support[:s].copy()
         self.low_rank = bool(np.any(self.u) and np.any(self.c))
         self.lu: spla.SuperLU | None = None
-        if s <= _DIRECT_MAX_STATES:
+        self.dense: NDArray[np.float64] | None = None
+        if s <= _DENSE_MAX_STATES:
+            # Small models: scipy's sparse objects cost more than the dense algebra.
+            self.dense = np.eye(s) - gamma * (self.sparse.toarray() + np.outer(self.u, self.c))
+        elif s <= _DIRECT_MAX_STATES:
             a0 = sp.csc_array(sp.eye_array(s, format="csc") - gamma * self.sparse)
             # Strictly diagonally dominant rows (γ < 1, substochastic): no pivoting needed.
             self.lu = spla.splu(a0, diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 
     def solve(self, b: NDArray[np.float64], *, transpose: bool) -> NDArray[np.float64]:
         """``A x = b`` or ``Aᵀ x = b`` for ``b`` of shape ``(S,)``."""
+        if self.dense is not None:
+            return np.asarray(
+                np.linalg.solve(self.dense.T if transpose else self.dense, b), dtype=np.float64
+            )
         if self.lu is None:
             return self._iterate(b, transpose=transpose)
         x = self._lu_solve(self.lu, b, transpose=transpose)
