@@ -50,7 +50,7 @@ DEFAULT_THRESHOLDS: tuple[int, ...] = (1, 2, 3, 5, 10, 20, 50, 100, 200)
 DEFAULT_ALPHA = 0.5
 """Prior concentration per observed successor (measured: docs/decisions.md)."""
 
-DEFAULT_PESSIMISM = 0.5
+DEFAULT_PESSIMISM = 0.25
 """β of the unseen-successor allowance (measured: docs/decisions.md)."""
 
 _TOP_PAIRS = 10
@@ -157,7 +157,7 @@ def _split(batch: Batch, holdout: float) -> tuple[NDArray[np.bool_], NDArray[np.
 
 def _unseen_allowance(
     estimate: Estimate, mom: ImprovementMoments, pessimism: float, gamma: float, r_min: float
-) -> float:
+) -> tuple[float, NDArray[np.float64]]:
     """First-order loss if the new policy's *extra* visits met unseen successors at their worst.
 
     A pair tried N times may still have successors never seen, with mass ~ β/(N + β)
@@ -171,18 +171,20 @@ def _unseen_allowance(
     is shift-invariant and scale-equivariant.
     """
     if pessimism == 0:
-        return 0.0
+        return 0.0, np.zeros_like(mom.pair_variance)
     new = mom.new
     s = estimate.n_states
     acted = estimate.visits.reshape(s, -1).sum(axis=1) > 0
     floor = float(new.v[acted].min()) if acted.any() else float(new.v.min())
     worst = r_min + gamma * floor
-    tried = estimate.visits > 0
-    drop = np.where(
-        tried, pessimism / (estimate.visits + pessimism) * np.maximum(new.q - worst, 0.0), 0.0
-    )
+    n = estimate.visits
+    unseen = np.where(n > 0, pessimism / (n + pessimism), 0.0)
+    gap = np.maximum(new.q - worst, 0.0)
     extra = np.maximum(new.weight - mom.old.weight, 0.0)
-    return float((extra * drop).sum())
+    # The unseen mass is itself uncertain, Beta(β, N): variance m (1 − m)/(N + β + 1). A pair
+    # seen 3 times with one successor has no Dirichlet spread at all, but this one.
+    var = extra**2 * gap**2 * unseen * (1.0 - unseen) / (n + pessimism + 1.0)
+    return float((extra * unseen * gap).sum()), var.reshape(s, -1)
 
 
 def _deferred_cells(
@@ -215,7 +217,8 @@ def guaranteed_improvements(
         gamma: Discount in (0, 1).
         xis: Confidence levels ξ ≥ 0 (the bound holds with probability Φ(ξ) nominally).
         behaviour: Shape ``(S, A)``; the operators' policy if known exactly (then its
-            estimation error is 0); default π̂_b from the log.
+            estimation error is 0 where the log covers it, see :func:`_operators`);
+            default π̂_b from the log.
         start: Shape ``(S,)``; the start distribution d0 (default: the cells where the log's
             episodes start, by frequency).
         alpha: The prior's concentration per observed successor (:func:`fit_observed`).
@@ -239,11 +242,8 @@ def guaranteed_improvements(
         _split(batch, holdout) if holdout > 0 else (np.ones(batch.n_transitions, bool),) * 2
     )
     build_batch, score_batch = batch.select(build), batch.select(score)
-    known = behaviour is not None
-    pi_build = np.asarray(behaviour) if known else empirical_behaviour(build_batch)
-    pi_score = np.asarray(behaviour) if known else empirical_behaviour(score_batch)
-    n_score = _pair_visits(score_batch)
-    cell_visits = None if known else n_score.sum(axis=1)
+    pi_build, _ = _operators(build_batch, behaviour)
+    pi_score, cell_visits = _operators(score_batch, behaviour)
 
     score_counts = score_batch.counts()
     r_min = fallback_reward(score_counts, gamma)
@@ -274,11 +274,13 @@ def guaranteed_improvements(
             deferred=deferred,
             old=old,
         )
-        allowance = _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
-        cand = Candidate(threshold, mom.expected - allowance, allowance, mom.sigma, math.nan)
-        scored.append((cand, policy, deferred, mom.pair_variance))
+        allowance, unseen_var = _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
+        pair_var = mom.pair_variance + unseen_var
+        sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
+        cand = Candidate(threshold, mom.expected - allowance, allowance, sigma, math.nan)
+        scored.append((cand, policy, deferred, pair_var))
 
-    full_behaviour = np.asarray(behaviour) if known else empirical_behaviour(batch)
+    full_behaviour, _ = _operators(batch, behaviour)
     visits = _pair_visits(batch)
     return [_decide(scored, xi, full_behaviour, visits, n_states=batch.n_states) for xi in xis]
 
@@ -382,6 +384,31 @@ def _top_pairs(pair: NDArray[np.float64]) -> list[tuple[int, int, float]]:
     return [
         (int(i // a), int(i % a), float(pair.flat[i] / total)) for i in flat if pair.flat[i] > 0
     ]
+
+
+def _operators(
+    batch: Batch, behaviour: NDArray[np.float64] | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The operators' policy as the method uses it, and the visits its estimate rests on.
+
+    A given ``behaviour`` is used in the cells where the log tried every action it uses
+    (its estimation error there is 0: visits ``inf``); elsewhere, and without one, the log's
+    frequencies π̂_b with their multinomial error. A known policy's mass on untried pairs
+    would otherwise enter ΔV through values no data constrains: the model's pessimistic
+    self-loop made moving away from them look like a gain (measured on the SPIBB gridworld
+    at 10 trajectories: one run in ten deployed below π_b).
+
+    Returns:
+        ``(π, n)``: shapes ``(S, A)`` and ``(S,)``.
+    """
+    n = _pair_visits(batch)
+    hat = empirical_behaviour(batch)
+    visits = n.sum(axis=1)
+    if behaviour is None:
+        return hat, visits
+    given = np.asarray(behaviour, dtype=np.float64)
+    covered = np.all((given == 0) | (n > 0), axis=1)
+    return np.where(covered[:, None], given, hat), np.where(covered, np.inf, visits)
 
 
 def _pair_visits(batch: Batch) -> NDArray[np.float64]:
