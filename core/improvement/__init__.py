@@ -13,6 +13,7 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
 
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._guaranteed import (
+    SIGMAQ_METHODS,
     GuaranteedImprovement,
     guaranteed_improvement,
     guaranteed_improvements,
@@ -24,6 +25,7 @@ from core.improvement.spibb import basic_rl, pi_b_spibb, pi_leq_b_spibb, ramdp
 
 __all__ = [
     "REFERENCE_METHODS",
+    "SIGMAQ_METHODS",
     "Batch",
     "GuaranteedImprovement",
     "Improvement",
