@@ -12,6 +12,12 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
 """
 
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
+from core.improvement._guaranteed import (
+    SIGMAQ_METHODS,
+    GuaranteedImprovement,
+    guaranteed_improvement,
+    guaranteed_improvements,
+)
 from core.improvement._ml import MLModel
 from core.improvement.reference import REFERENCE_METHODS, ImprovementMethod
 from core.improvement.soft_spibb import approx_soft_spibb
@@ -19,13 +25,17 @@ from core.improvement.spibb import basic_rl, pi_b_spibb, pi_leq_b_spibb, ramdp
 
 __all__ = [
     "REFERENCE_METHODS",
+    "SIGMAQ_METHODS",
     "Batch",
+    "GuaranteedImprovement",
     "Improvement",
     "ImprovementMethod",
     "MLModel",
     "approx_soft_spibb",
     "basic_rl",
     "empirical_behaviour",
+    "guaranteed_improvement",
+    "guaranteed_improvements",
     "pi_b_spibb",
     "pi_leq_b_spibb",
     "ramdp",
