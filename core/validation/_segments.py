@@ -10,9 +10,10 @@ The horizon ``h_e`` of a unit, over which the model predicts its truncated retur
 depend on what happened in it (a terminated unit predicted over its own length would be
 conditioned on its outcome). A unit that was cut (by the segmentation, or by the end of the
 log or of a truncated episode) has ``h_e`` = its length; a unit that ended in a terminal state
-has ``h_e = min(H, longest episode of the log)``: what the segmentation, or the log's own
-episode limit as far as the log shows it, would have allowed. Its observed return is exactly
-its ``h_e``-step truncated return, since the terminal state earns 0.
+has ``h_e = min(H, L)``, ``L`` the longest episode of the log that did not terminate (∞ if all
+did): what the segmentation, or the log's own episode limit as far as the log shows it, would
+have allowed. Its observed return is exactly its ``h_e``-step truncated return, since the
+terminal state earns 0.
 """
 
 from __future__ import annotations
@@ -107,13 +108,13 @@ def _cuts(batch: Batch, horizon: int) -> tuple[NDArray[np.int64], NDArray[np.boo
     return np.cumsum(new_unit) - 1, new_episode
 
 
-def _units(batch: Batch, unit: NDArray[np.int64], horizon: int, cap: int) -> Segments:
+def _units(batch: Batch, unit: NDArray[np.int64], horizon: int, cap: int | None) -> Segments:
     n_units = int(unit[-1]) + 1 if unit.size else 0
     lengths = np.bincount(unit, minlength=n_units)
     indptr = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     last = indptr[1:] - 1
     terminated = batch.terminated[last] if n_units else np.zeros(0, dtype=bool)
-    h = np.where(terminated, min(horizon, cap), lengths).astype(np.int64)
+    h = np.where(terminated, horizon if cap is None else min(horizon, cap), lengths)
     return Segments(
         batch.n_states,
         batch.n_actions,
@@ -122,15 +123,20 @@ def _units(batch: Batch, unit: NDArray[np.int64], horizon: int, cap: int) -> Seg
         batch.reward.copy(),
         indptr,
         np.asarray(terminated, dtype=bool),
-        np.maximum(h, lengths),
+        np.maximum(h, lengths).astype(np.int64),
     )
 
 
-def _longest_episode(batch: Batch) -> int:
-    if batch.n_transitions == 0:
-        return 0
-    _, new_episode = _cuts(batch, max(batch.n_transitions, 1))
-    return int(np.diff(np.append(np.flatnonzero(new_episode), batch.n_transitions)).max())
+def _episode_limit(batch: Batch) -> int | None:
+    """The longest episode that did not terminate (the log's evident limit), if any."""
+    n = batch.n_transitions
+    if n == 0:
+        return None
+    _, new_episode = _cuts(batch, n)
+    first = np.flatnonzero(new_episode)
+    lengths = np.diff(np.append(first, n))
+    cut = ~batch.terminated[np.append(first[1:], n) - 1]
+    return int(lengths[cut].max()) if cut.any() else None
 
 
 def segment(batch: Batch, horizon: int) -> Segments:
@@ -147,7 +153,7 @@ def segment(batch: Batch, horizon: int) -> Segments:
         msg = f"the segment horizon must be at least 1 step, got {horizon!r}"
         raise SpecError(msg, horizon=horizon)
     unit, _ = _cuts(batch, horizon)
-    return _units(batch, unit, horizon, _longest_episode(batch))
+    return _units(batch, unit, horizon, _episode_limit(batch))
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +200,7 @@ def holdout(batch: Batch, horizon: int, rng: np.random.Generator, *, every: int 
         raise SpecError(msg, horizon=horizon)
     unit, _ = _cuts(batch, horizon)
     held = (unit + int(rng.integers(every))) % every == 0
-    cap = _longest_episode(batch)
+    cap = _episode_limit(batch)
     parts = []
     for mask in (~held, held):
         renumbered = np.unique(unit[mask], return_inverse=True)[1].astype(np.int64)

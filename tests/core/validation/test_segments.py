@@ -36,7 +36,18 @@ def test_segments_cut_episodes_and_give_terminated_units_an_exogenous_horizon():
     assert units.returns(0.5)[0] == 0 + 0.5 * 1 + 0.25 * 2
     long_h = segment(_batch(), 100)
     assert_array_equal(long_h.lengths, [7, 3, 1])
-    assert_array_equal(long_h.horizon, [7, 7, 1])  # longest episode: 7 steps
+    assert_array_equal(long_h.horizon, [7, 7, 1])  # longest cut-off episode: 7 steps
+    ended = Batch.from_arrays(
+        [0, 1, 2],
+        [0, 0, 0],
+        [1.0, 1.0, 1.0],
+        [1, 2, 0],
+        [False, True, True],
+        [0, 0, 1],
+        n_states=3,
+        n_actions=1,
+    )
+    assert_array_equal(segment(ended, 50).horizon, [50, 50])  # no evident episode limit
 
 
 def test_a_continuing_trajectory_becomes_checkable_segments():
