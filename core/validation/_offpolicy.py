@@ -34,7 +34,13 @@ from core.improvement import Batch
 from core.validation._horizon import logged_values
 from core.validation._segments import Segments
 
-__all__ = ["N_BOOTSTRAP", "OffPolicyValue", "off_policy_value", "smoothed_behaviour"]
+__all__ = [
+    "N_BOOTSTRAP",
+    "OffPolicyValue",
+    "off_policy_value",
+    "smoothed_behaviour",
+    "supported_horizon",
+]
 
 N_BOOTSTRAP = 2000
 """Bootstrap resamples: the 5 %/95 % percentiles to about ±0.01 in probability."""
@@ -54,8 +60,12 @@ class OffPolicyValue:
         delta_high: Upper end.
         level: Two-sided coverage of the interval (0.9: each end is a one-sided 95 % bound).
         units: Units used.
-        effective_units: Kish effective sample size ``(Σ ρ)² / Σ ρ²`` of the weights at the
-            last step: how many units the estimate really rests on.
+        horizon: The longest unit horizon (steps).
+        effective_units: The smallest over the steps of Kish's effective sample size
+            ``(Σ ρ)² / Σ ρ²`` of the weights: how many units the estimate really rests on.
+
+    ``value`` and ``delta`` are NaN, and the interval infinite, when at some step no unit
+    has a positive weight (the data never show the policy's action there).
     """
 
     method: Literal["pdwis", "pdis", "dr"]
@@ -66,6 +76,7 @@ class OffPolicyValue:
     delta_high: float
     level: float
     units: int
+    horizon: int
     effective_units: float
 
 
@@ -91,6 +102,53 @@ def _padded(units: Segments, values: NDArray[np.float64]) -> NDArray[np.float64]
     out = np.zeros((units.n_units, int(units.horizon.max(initial=1))))
     out[units.owner, units.step] = values
     return out
+
+
+def _weights(
+    units: Segments, pi: NDArray[np.float64], b: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cumulative ratios ``ρ`` and the in-horizon mask (1.0/0.0), both ``(E, max h_e)``."""
+    b_logged = b[units.state, units.action]
+    if np.any(b_logged <= 0.0):
+        msg = "the behaviour policy gives probability 0 to a logged action; smooth it first"
+        raise SpecError(msg, pairs=int((b_logged <= 0).sum()))
+    ratio = _padded(units, pi[units.state, units.action] / b_logged - 1.0) + 1.0
+    rho = np.cumprod(ratio, axis=1, dtype=np.float64)
+    in_horizon = np.asarray(np.arange(rho.shape[1])[None, :] < units.horizon[:, None], float)
+    return rho, in_horizon
+
+
+def _step_effective_units(
+    rho: NDArray[np.float64], in_horizon: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Kish's ``(Σ ρ)² / Σ ρ²`` over the units within their horizon, per step ``(W,)``."""
+    total = (in_horizon * rho).sum(axis=0)
+    squares = (in_horizon * rho**2).sum(axis=0)
+    out: NDArray[np.float64] = np.divide(
+        total**2, squares, out=np.zeros_like(total), where=squares > 0
+    )
+    return out
+
+
+def supported_horizon(
+    units: Segments, policy: ArrayLike, behaviour: ArrayLike, *, min_effective: float
+) -> int:
+    """The longest horizon over which the weights keep ``min_effective`` effective units.
+
+    Importance weights of a policy that often differs from the operators' collapse over a
+    long horizon; beyond this one the held-out data say next to nothing about the policy
+    (docs/decisions.md, "Validation: off-policy horizon"). Uses the actions only, never
+    the rewards.
+
+    Returns:
+        ``h`` in ``[0, max h_e]``: every step ``t < h`` has ``min_effective`` or more.
+    """
+    if units.n_units == 0:
+        return 0
+    pi = np.asarray(policy, dtype=np.float64)
+    rho, in_horizon = _weights(units, pi, np.asarray(behaviour, dtype=np.float64))
+    short = _step_effective_units(rho, in_horizon) < min_effective
+    return int(np.argmax(short)) if short.any() else int(rho.shape[1])
 
 
 def off_policy_value(
@@ -135,14 +193,8 @@ def off_policy_value(
             f"{n} units, level {level!r}, {n_bootstrap!r} resamples, weighted={weighted!r}"
         )
         raise SpecError(msg)
-    b_logged = b[units.state, units.action]
-    if np.any(b_logged <= 0.0):
-        msg = "the behaviour policy gives probability 0 to a logged action; smooth it first"
-        raise SpecError(msg, pairs=int((b_logged <= 0).sum()))
-    ratio = _padded(units, pi[units.state, units.action] / b_logged - 1.0) + 1.0
-    rho = np.cumprod(ratio, axis=1)
+    rho, in_horizon = _weights(units, pi, b)
     width = rho.shape[1]
-    in_horizon = (np.arange(width)[None, :] < units.horizon[:, None]).astype(float)
     discount = gamma ** np.arange(width, dtype=np.float64)
     counts = np.vstack([np.ones(n), rng.multinomial(n, np.full(n, 1.0 / n), size=n_bootstrap)])
 
@@ -168,20 +220,25 @@ def off_policy_value(
         carried = (counts @ (previous * _padded(units, v))) * scale_previous
         value = (current + carried).sum(axis=1)
         method = "dr"
+    # A step within some unit's horizon where every weight is 0 leaves the policy's reward
+    # there unestimated: such an estimate is undefined, not 0 (docs/decisions.md).
+    undefined = np.asarray(((reach > 0) & ~(mean_rho > 0)).any(axis=1))
     observed = counts @ units.returns(gamma) / n
-    delta = value - observed
-    tail = 100.0 * (1.0 - level) / 2.0
-    low, high = np.percentile(delta[1:], [tail, 100.0 - tail])
-    last = rho[np.arange(n), np.maximum(units.lengths - 1, 0)]
-    ess = float(last.sum() ** 2 / max(float((last**2).sum()), 1e-300))
+    delta = np.where(undefined, np.nan, value - observed)
+    # Undefined resamples count as −∞ for the lower end and +∞ for the upper one.
+    q_low, q_high = (1.0 - level) / 2.0, (1.0 + level) / 2.0
+    low = np.quantile(np.where(undefined, -np.inf, delta)[1:], q_low, method="inverted_cdf")
+    high = np.quantile(np.where(undefined, np.inf, delta)[1:], q_high, method="inverted_cdf")
+    ess = _step_effective_units(rho, in_horizon)
     return OffPolicyValue(
         method,
-        float(value[0]),
+        float(np.where(undefined[0], np.nan, value[0])),
         float(observed[0]),
         float(delta[0]),
         float(low),
         float(high),
         level,
         n,
-        ess,
+        int(units.horizon.max()),
+        float(ess.min()),
     )

@@ -23,10 +23,25 @@ from numpy.typing import ArrayLike
 from core.estimate import Estimate
 from core.validation._check import MIN_UNITS, ModelCheck, check_model
 from core.validation._horizon import predict
-from core.validation._offpolicy import OffPolicyValue, off_policy_value, smoothed_behaviour
-from core.validation._segments import Segments, Split
+from core.validation._offpolicy import (
+    OffPolicyValue,
+    off_policy_value,
+    smoothed_behaviour,
+    supported_horizon,
+)
+from core.validation._segments import Segments, Split, segment
 
-__all__ = ["Claim", "Validation", "claim_on_units", "improvement_status", "validate"]
+__all__ = [
+    "MIN_EFFECTIVE_UNITS",
+    "Claim",
+    "Validation",
+    "claim_on_units",
+    "improvement_status",
+    "validate",
+]
+
+MIN_EFFECTIVE_UNITS = 10.0
+"""Effective held-out units (Kish) the off-policy horizon keeps at every step."""
 
 Status = Literal["validated", "not-validated", "contradicted"]
 
@@ -74,7 +89,8 @@ def improvement_status(claim: Claim, ope: OffPolicyValue) -> tuple[Status, str]:
     """
     pct = f"{100 * ope.level:.0f} %"
     seen = (
-        f"on {ope.units} held-out stretches of the log the new policy would have earned "
+        f"on {ope.units} held-out stretches of the log (up to {ope.horizon} steps each) the new "
+        f"policy would have earned "
         f"{ope.delta:+.4g} per stretch compared with today's operation ({pct} interval "
         f"{ope.delta_low:+.4g} to {ope.delta_high:+.4g})"
     )
@@ -84,6 +100,11 @@ def improvement_status(claim: Claim, ope: OffPolicyValue) -> tuple[Status, str]:
     )
     if ope.units < MIN_UNITS:
         return "not-validated", f"Not validated: only {ope.units} held-out stretch(es) of log."
+    if not math.isfinite(ope.delta):
+        return "not-validated", (
+            f"Not validated: in the {ope.units} held-out stretches of the log the operators "
+            "never took some of the new policy's actions, so the data cannot value it."
+        )
     if ope.delta_high < claim.guaranteed or (ope.delta_high < 0.0 < claim.expected):
         return "contradicted", f"Contradicted: {seen}, while {said}; do not trust the claim."
     if ope.delta_low > 0.0:
@@ -102,18 +123,22 @@ class Validation:
     Attributes:
         status: ``"validated"``, ``"not-validated"`` or ``"contradicted"``.
         description: One sentence a plant engineer can read.
-        model_check: The held-out model check of the behaviour policy.
-        claim: The model's ΔV over the held-out units.
-        doubly_robust: The DR estimate that decides the status.
+        model_check: The held-out model check of the behaviour policy (horizon ``H``).
+        horizon: The off-policy horizon: the held-out units re-cut to at most this many
+            steps (:func:`supported_horizon`; 0 when the data never show the policy's
+            actions).
+        claim: The model's ΔV over those units (``None`` when ``horizon`` is 0).
+        doubly_robust: The DR estimate that decides the status (``None`` likewise).
         importance_sampling: The model-free PDWIS estimate, for comparison.
     """
 
     status: Status
     description: str
     model_check: ModelCheck
-    claim: Claim
-    doubly_robust: OffPolicyValue
-    importance_sampling: OffPolicyValue
+    horizon: int
+    claim: Claim | None
+    doubly_robust: OffPolicyValue | None
+    importance_sampling: OffPolicyValue | None
 
 
 def validate(
@@ -126,8 +151,14 @@ def validate(
     rng: np.random.Generator,
     behaviour: ArrayLike | None = None,
     level: float = 0.9,
+    min_effective: float = MIN_EFFECTIVE_UNITS,
 ) -> Validation:
     """Check a recommended policy on the held-out part of a log.
+
+    The model check runs on the held-out units as cut by :func:`holdout`. The off-policy
+    check re-cuts them to the longest horizon over which the importance weights keep
+    ``min_effective`` effective units, and compares the estimate with the model's own ΔV
+    over exactly those starts and horizons (:func:`claim_on_units`).
 
     Args:
         estimate: The model fitted on ``split.train`` only.
@@ -137,9 +168,10 @@ def validate(
         xi: The ξ of the claim's guaranteed ΔV.
         rng: Source of the bootstrap.
         behaviour: Shape ``(S, A)``; the operators' policy for the model's predictions
-            (default: :func:`smoothed_behaviour` of the training part, also used for the
-            importance weights).
+            (default: :func:`smoothed_behaviour` of the training part, which is always
+            used for the importance weights).
         level: Two-sided coverage of the off-policy intervals.
+        min_effective: Effective units the off-policy horizon must keep.
 
     Returns:
         The validation; the status comes from the doubly robust estimate.
@@ -148,15 +180,19 @@ def validate(
     pi_b = weights if behaviour is None else np.asarray(behaviour, dtype=np.float64)
     units = split.validation_units
     check = check_model(estimate, pi_b, units, gamma=gamma, sample="held-out")
-    claim = claim_on_units(estimate, policy, pi_b, units, gamma=gamma, xi=xi)
-    if units.n_units == 0:
-        nan = math.nan
-        empty = OffPolicyValue("dr", nan, nan, nan, nan, nan, level, 0, 0.0)
-        status, text = improvement_status(claim, empty)
-        return Validation(status, text, check, claim, empty, empty)
+    horizon = supported_horizon(units, policy, weights, min_effective=min_effective)
+    if horizon == 0:
+        text = (
+            f"Not validated: in the {units.n_units} held-out stretches of the log the operators "
+            f"too rarely act as the new policy would (fewer than {min_effective:g} effective "
+            "stretches even for one step) to check it; log some of the new policy's actions."
+        )
+        return Validation("not-validated", text, check, 0, None, None, None)
+    short = segment(split.validation, horizon)
+    claim = claim_on_units(estimate, policy, pi_b, short, gamma=gamma, xi=xi)
     dr = off_policy_value(
-        units, policy, weights, gamma=gamma, rng=rng, estimate=estimate, level=level
+        short, policy, weights, gamma=gamma, rng=rng, estimate=estimate, level=level
     )
-    wis = off_policy_value(units, policy, weights, gamma=gamma, rng=rng, level=level)
+    wis = off_policy_value(short, policy, weights, gamma=gamma, rng=rng, level=level)
     status, text = improvement_status(claim, dr)
-    return Validation(status, text, check, claim, dr, wis)
+    return Validation(status, text, check, horizon, claim, dr, wis)

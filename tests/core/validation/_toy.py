@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from core import Estimate
 from core.improvement import Batch
+from core.validation import Segments
 
 
 @dataclass(frozen=True)
@@ -115,3 +116,20 @@ def simulate(
 
 def random_policy(rng: np.random.Generator, n_states: int, n_actions: int) -> NDArray[np.float64]:
     return rng.dirichlet(np.ones(n_actions), size=n_states)
+
+
+def chunks(units: Segments, per_set: int):
+    """Consecutive data sets of ``per_set`` units each, as Segments."""
+    for first in range(0, units.n_units - per_set + 1, per_set):
+        last = first + per_set
+        lo, hi = units.indptr[first], units.indptr[last]
+        yield Segments(
+            units.n_states,
+            units.n_actions,
+            units.state[lo:hi],
+            units.action[lo:hi],
+            units.reward[lo:hi],
+            units.indptr[first : last + 1] - lo,
+            units.terminated[first:last],
+            units.horizon[first:last],
+        )

@@ -3,8 +3,8 @@ import pytest
 
 from core import DirichletTransitions, MeanRewards, fit
 from core.improvement import Batch, empirical_behaviour
-from core.validation import Segments, check_model, holdout, segment
-from tests.core.validation._toy import ToyMDP, random_mdp, random_policy, simulate
+from core.validation import check_model, holdout, segment
+from tests.core.validation._toy import ToyMDP, chunks, random_mdp, random_policy, simulate
 
 GAMMA = 0.95
 
@@ -67,20 +67,7 @@ def test_outcome_is_invariant_to_reward_offset_on_terminating_episodes():
 def _datasets(mdp: ToyMDP, pi, n_sets: int, per_set: int, length: int, seed: int):
     rng = np.random.default_rng(seed)
     big = simulate(mdp, pi, rng.integers(0, mdp.n_states, n_sets * per_set), length, rng, noise=1)
-    units = segment(big, length)
-    for i in range(n_sets):
-        first, last = i * per_set, (i + 1) * per_set
-        lo, hi = units.indptr[first], units.indptr[last]
-        yield Segments(
-            units.n_states,
-            units.n_actions,
-            units.state[lo:hi],
-            units.action[lo:hi],
-            units.reward[lo:hi],
-            units.indptr[first : last + 1] - lo,
-            units.terminated[first:last],
-            units.horizon[first:last],
-        )
+    return chunks(segment(big, length), per_set)
 
 
 def test_true_model_passes_at_the_nominal_rate():
