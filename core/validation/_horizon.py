@@ -18,9 +18,10 @@ independent rewards give ``Var Ĝ = Σ_r c_r (Σ_k p g² − (Σ_k p g)²) + M_r
 Everything is accumulated over τ in O(T_max · nnz): ``Σ p R Y`` and ``Σ p Y`` from one product
 of PR and P with ``V_τ``, ``Σ p Y²`` over the stored entries from ``Y`` gathered at the entries.
 The rank-one (Dirichlet prior) part ``w_r Σ_k c_k Y_r(k)²`` is ``m_rᵀ G m_r`` with the Gram
-matrix ``G_{ττ'} = Σ_k c_k V_τ(k) V_τ'(k)`` of the value sequence; its eigenvectors with
-eigenvalues above ``_GRAM_RTOL`` of the largest (the sequence converges geometrically, so
-there are few) give ``m_rᵀ G m_r = ‖Z_r‖²``, ``Z_r`` accumulated like ``M_r``. P is never dense.
+matrix ``G_{ττ'} = Σ_k c_k V_τ(k) V_τ'(k)`` of the value sequence; a factor ``G = L Lᵀ`` with
+few columns (Gram–Schmidt to ``_GRAM_RTOL``: the sequence converges geometrically, so there
+are few) gives ``m_rᵀ G m_r = ‖Z_r‖²``, ``Z_r = Σ_τ m_r(τ) L_τ`` accumulated like ``M_r``.
+P is never dense.
 
 Every ``V_τ`` is shifted by its mean over the cells before it enters the variance: ``g_r(k)``
 then moves by a constant in k, which leaves the variance exactly unchanged but keeps the
@@ -44,7 +45,7 @@ from core.estimate import Estimate
 
 __all__ = ["Prediction", "logged_values", "predict", "value_sequence"]
 
-_GRAM_RTOL = 1e-14
+_GRAM_RTOL = 1e-12
 _POLICY_ATOL = 1e-9
 
 
@@ -286,9 +287,30 @@ def _injections(
 def _gram_factor(
     shifted: list[NDArray[np.float64]], col_support: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """``L`` with ``L Lᵀ = G``, ``G = V C Vᵀ`` over all (policy, τ) rows, truncated spectrum."""
-    stacked = np.vstack(shifted) * np.sqrt(col_support)[None, :]
-    gram = stacked @ stacked.T
-    lam, vec = np.linalg.eigh(gram)
-    keep = lam > _GRAM_RTOL * max(float(lam.max(initial=0.0)), 1e-300)
-    return np.asarray(vec[:, keep] * np.sqrt(lam[keep])[None, :])
+    """``L`` with ``L Lᵀ = G``, ``G = V C Vᵀ`` over all (policy, τ) rows, to ``_GRAM_RTOL``.
+
+    Gram–Schmidt over the rows (twice, for orthogonality in floating point): a row whose
+    remainder is below ``_GRAM_RTOL`` of the largest row norm adds no basis vector. The
+    sequences converge geometrically, so the basis stays small (5 vectors for 459 steps on
+    bench/validation.py's plant) and this costs O(T · k · S), where a dense eigensolver of
+    the (T × T) Gram matrix took a second.
+    """
+    rows = np.vstack(shifted) * np.sqrt(col_support)[None, :]
+    tol = _GRAM_RTOL * max(float(np.linalg.norm(rows, axis=1).max(initial=0.0)), 1e-300)
+    basis: list[NDArray[np.float64]] = []
+    coef = np.zeros((rows.shape[0], 0))
+    for i, row in enumerate(rows):
+        rest = row.copy()
+        if basis:
+            q = np.array(basis)
+            proj = q @ rest
+            rest -= proj @ q
+            again = q @ rest
+            rest -= again @ q
+            coef[i] = proj + again
+        norm = float(np.linalg.norm(rest))
+        if norm > tol:
+            basis.append(rest / norm)
+            coef = np.hstack([coef, np.zeros((rows.shape[0], 1))])
+            coef[i, -1] = norm
+    return coef

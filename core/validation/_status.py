@@ -141,6 +141,29 @@ class Validation:
     importance_sampling: OffPolicyValue | None
 
 
+def _off_policy_horizon(
+    split: Split, policy: ArrayLike, weights: ArrayLike, min_effective: float
+) -> int:
+    """The longest ``h ≤ H`` whose re-cut held-out units keep ``min_effective`` at every step.
+
+    Shorter pieces are more numerous, so the effective sample size grows as ``h`` falls;
+    bisection on ``h`` (docs/decisions.md, "Validation: off-policy horizon").
+    """
+
+    def supported(h: int) -> bool:
+        pieces = segment(split.validation, h)
+        return supported_horizon(pieces, policy, weights, min_effective=min_effective) >= h
+
+    units = split.validation_units
+    if units.n_units == 0 or not supported(1):
+        return 0
+    low, high = 1, int(units.horizon.max())
+    while low < high:
+        mid = (low + high + 1) // 2
+        low, high = (mid, high) if supported(mid) else (low, mid - 1)
+    return low
+
+
 def validate(
     estimate: Estimate,
     policy: ArrayLike,
@@ -156,9 +179,10 @@ def validate(
     """Check a recommended policy on the held-out part of a log.
 
     The model check runs on the held-out units as cut by :func:`holdout`. The off-policy
-    check re-cuts them to the longest horizon over which the importance weights keep
-    ``min_effective`` effective units, and compares the estimate with the model's own ΔV
-    over exactly those starts and horizons (:func:`claim_on_units`).
+    check re-cuts them to the longest horizon over which the importance weights of the
+    re-cut units keep ``min_effective`` effective units at every step, and compares the
+    estimate with the model's own ΔV over exactly those starts and horizons
+    (:func:`claim_on_units`).
 
     Args:
         estimate: The model fitted on ``split.train`` only.
@@ -180,7 +204,7 @@ def validate(
     pi_b = weights if behaviour is None else np.asarray(behaviour, dtype=np.float64)
     units = split.validation_units
     check = check_model(estimate, pi_b, units, gamma=gamma, sample="held-out")
-    horizon = supported_horizon(units, policy, weights, min_effective=min_effective)
+    horizon = _off_policy_horizon(split, policy, weights, min_effective)
     if horizon == 0:
         text = (
             f"Not validated: in the {units.n_units} held-out stretches of the log the operators "
