@@ -11,6 +11,12 @@ Entry points, each taking plain arrays, a :class:`~core.improvement.Batch` and a
     result = validate(estimate, policy, split, gamma=gamma, xi=2.0, rng=rng)
     result.status, result.description, result.model_check.passed
 
+Prefer :func:`claim_on_units` (the model's ΔV over exactly the held-out units' starts and
+horizons) to an infinite-horizon claim from the start distribution when calling
+:func:`improvement_status`: the off-policy estimate measures the former. For a start
+distribution ``d0`` over cells, ``predict(est, [pi], gamma, np.arange(S), np.full(S, h),
+weights=d0)`` is its ``h``-step value.
+
 The pieces: :func:`predict` (finite-horizon prediction of a policy, or of a contrast such as
 ΔV, with its first-order σ), :func:`check_model` (the model check of the behaviour policy on
 truncated returns), :func:`off_policy_value` (PDWIS / DR with a bootstrap interval),
@@ -29,6 +35,7 @@ from core.validation._offpolicy import (
 )
 from core.validation._segments import Segments, Split, default_horizon, holdout, segment
 from core.validation._status import (
+    MIN_EFFECTIVE_UNITS,
     Claim,
     Validation,
     claim_on_units,
@@ -37,6 +44,7 @@ from core.validation._status import (
 )
 
 __all__ = [
+    "MIN_EFFECTIVE_UNITS",
     "MIN_UNITS",
     "N_BOOTSTRAP",
     "Z_CRITICAL",
