@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from core import DirichletTransitions, MeanRewards, fit
+from core.improvement import Batch
 from core.validation import (
     Claim,
     OffPolicyValue,
@@ -83,3 +84,34 @@ def test_validate_says_so_when_the_log_never_shows_the_policys_actions():
     assert result.status == "not-validated"
     assert result.horizon == 0
     assert result.doubly_robust is None
+
+
+def test_validation_outcome_is_invariant_to_reward_offset_and_scale():
+    rng = np.random.default_rng(8)
+    mdp = random_mdp(rng, 4, 2, terminal=0.0)
+    batch = simulate(mdp, np.full((4, 2), 0.5), np.array([0]), 8000, rng, noise=0.3)
+    policy = 0.8 * np.eye(2)[rng.integers(0, 2, 4)] + 0.1
+    results = []
+    for c, k in ((0.0, 1.0), (25.0, 1.0), (-7.0, 4.0)):
+        moved = Batch.from_arrays(
+            batch.state,
+            batch.action,
+            k * (batch.reward + c),
+            batch.next_state,
+            n_states=4,
+            n_actions=2,
+        )
+        split = holdout(moved, 20, np.random.default_rng(1))
+        est = fit(split.train.counts(), DirichletTransitions(0.0), MeanRewards())
+        result = validate(est, policy, split, gamma=0.95, xi=1.0, rng=np.random.default_rng(2))
+        results.append((k, result))
+    _, base = results[0]
+    for k, result in results[1:]:
+        assert result.status == base.status
+        assert result.horizon == base.horizon
+        assert result.model_check.z == pytest.approx(base.model_check.z, rel=1e-8)
+        assert result.claim.expected == pytest.approx(k * base.claim.expected, rel=1e-8)
+        assert result.claim.sigma == pytest.approx(k * base.claim.sigma, rel=1e-8)
+        assert result.doubly_robust.delta_low == pytest.approx(
+            k * base.doubly_robust.delta_low, rel=1e-8
+        )
