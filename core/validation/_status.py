@@ -40,7 +40,7 @@ __all__ = [
     "validate",
 ]
 
-MIN_EFFECTIVE_UNITS = 10.0
+MIN_EFFECTIVE_UNITS = 30.0
 """Effective held-out units (Kish) the off-policy horizon keeps at every step."""
 
 Status = Literal["validated", "not-validated", "contradicted"]

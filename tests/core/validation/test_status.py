@@ -60,7 +60,7 @@ def test_validate_runs_end_to_end_on_a_held_out_split():
     assert result.model_check.passed
     assert 3 <= result.horizon <= 20
     assert result.doubly_robust.horizon == result.horizon
-    assert result.doubly_robust.effective_units >= 10
+    assert result.doubly_robust.effective_units >= 30
     pi_hat = smoothed_behaviour(split.train)
     short = segment(split.validation, result.horizon)
     claim = claim_on_units(est, better, pi_hat, short, gamma=0.95, xi=2.0)
