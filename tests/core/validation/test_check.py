@@ -109,3 +109,42 @@ def test_too_few_units_is_not_applicable():
     )
     assert not check.applicable
     assert check.passed is None
+
+
+def test_the_check_fails_on_a_coarse_grid_of_a_process_that_is_not_markov_on_it():
+    # A ring of 6 fine states, moved on w.p. 0.9; reward 1 in fine states 2 and 3. The grid
+    # sees pairs of fine states, and every 5-step episode starts in fine state 0: the grid's Markov
+    # model mixes fine states 0 and 1 in cell 0 as the log visits them, which episodes that
+    # always start at 0 do not.
+    ring = np.zeros((6, 7))
+    ring[np.arange(6), (np.arange(6) + 1) % 6] = 0.9
+    ring[np.arange(6), np.arange(6)] = 0.1
+    reward = np.zeros((6, 7))
+    reward[:, [2, 3]] = 1.0
+    fine = ToyMDP(ring, reward, 1)
+    rng = np.random.default_rng(17)
+    log = simulate(fine, np.ones((6, 1)), np.zeros(3000, dtype=np.int64), 5, rng, noise=0.1)
+    coarse = Batch.from_arrays(
+        log.state // 2,
+        log.action,
+        log.reward,
+        log.next_state // 2,
+        log.terminated,
+        log.episode,
+        n_states=3,
+        n_actions=1,
+    )
+    split = holdout(coarse, 5, np.random.default_rng(0), every=3)
+    est = fit(split.train.counts(), DirichletTransitions(0.0), MeanRewards())
+    check = check_model(
+        est, np.ones((3, 1)), split.validation_units, gamma=GAMMA, sample="held-out"
+    )
+    assert not check.passed
+    assert abs(check.z) > 5
+    # The same log on the fine grid, where it is Markov, passes.
+    split = holdout(log, 5, np.random.default_rng(0), every=3)
+    est = fit(split.train.counts(), DirichletTransitions(0.0), MeanRewards())
+    check = check_model(
+        est, np.ones((6, 1)), split.validation_units, gamma=GAMMA, sample="held-out"
+    )
+    assert check.passed
