@@ -9,10 +9,14 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
 3. **Score.** Each candidate's improvement ``ΔV = V^π(d0) − V^πb(d0)`` is scored by its
    lower confidence bound ``E[ΔV] − ξ_K σ(ΔV)``, with the first-order σ of one adjoint solve
    (:mod:`~core.improvement._adjoint`) including the error of the estimated behaviour policy.
+   E[ΔV] is the model's less an *unseen-successor allowance* (:func:`_unseen_allowance`): a
+   pair seen N times may hide successors of mass ~ β/(N + β), charged at their worst on the
+   occupancy the new policy adds; that mass's own uncertainty enters σ. This is what keeps
+   the bound honest after the choice (the optimizer's curse feeds on thin pairs).
    ``ξ_K = Φ⁻¹(1 − (1 − Φ(ξ))/K)`` is the union-bound correction for choosing among K
    candidates. With ``holdout > 0`` the candidates are built on one part of the log and scored
-   on the rest (time blocks or whole episodes), so the bound is not computed on the data that
-   shaped the policy.
+   on the rest (time blocks or whole episodes); measured honest but weaker, hence off by
+   default.
 4. **Verdict.** ``deploy`` the best candidate if its bound is positive; otherwise keep today's
    operation (ΔV = 0 exactly) with ``collect-more-data`` when the best candidate is expected
    to improve but cannot guarantee it (with the pairs whose data would raise its bound most),
@@ -24,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,9 +39,11 @@ from core.improvement._adjoint import ImprovementMoments, improvement_moments, p
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._candidates import spibb_policy
 from core.improvement._model import fallback_reward, fit_observed
+from core.improvement._optimism import optimism
 
 __all__ = [
     "DEFAULT_ALPHA",
+    "DEFAULT_BOOTSTRAP",
     "DEFAULT_PESSIMISM",
     "DEFAULT_THRESHOLDS",
     "SIGMAQ_METHODS",
@@ -55,6 +62,9 @@ DEFAULT_ALPHA = 0.5
 DEFAULT_PESSIMISM = 0.25
 """β of the unseen-successor allowance (measured: docs/decisions.md)."""
 
+DEFAULT_BOOTSTRAP = 8
+"""Redrawn logs per candidate for the optimizer's-curse correction (docs/decisions.md)."""
+
 _TOP_PAIRS = 10
 _HOLDOUT_BLOCKS = 10
 
@@ -67,6 +77,7 @@ class Candidate:
         threshold: Its N∧.
         expected: E[ΔV] on the scoring model, less the unseen-successor allowance.
         allowance: That allowance (what thin data may still hide; ≥ 0).
+        optimism: The bootstrap's optimizer's-curse correction, also subtracted (≥ 0).
         sigma: σ(ΔV).
         guaranteed: ``expected − ξ_K · sigma``.
     """
@@ -74,6 +85,7 @@ class Candidate:
     threshold: int
     expected: float
     allowance: float
+    optimism: float
     sigma: float
     guaranteed: float
 
@@ -184,9 +196,22 @@ def _unseen_allowance(
     gap = np.maximum(new.q - worst, 0.0)
     extra = np.maximum(new.weight - mom.old.weight, 0.0)
     # The unseen mass is itself uncertain, Beta(β, N): variance m (1 − m)/(N + β + 1). A pair
-    # seen 3 times with one successor has no Dirichlet spread at all, but this one.
-    var = extra**2 * gap**2 * unseen * (1.0 - unseen) / (n + pessimism + 1.0)
+    # seen 3 times with one successor has no Dirichlet spread at all, but this one. Its
+    # exposure in ΔV is the difference of the two policies' (w · gap): symmetric, so leaving
+    # a thin pair is as uncertain as entering it.
+    exposure = new.weight * gap - mom.old.weight * np.maximum(mom.old.q - worst, 0.0)
+    var = exposure**2 * unseen * (1.0 - unseen) / (n + pessimism + 1.0)
     return float((extra * unseen * gap).sum()), var.reshape(s, -1)
+
+
+def _build(
+    model: Estimate,
+    *,
+    behaviour: NDArray[np.float64],
+    bootstrapped: NDArray[np.bool_],
+    gamma: float,
+) -> NDArray[np.float64]:
+    return spibb_policy(model, behaviour, bootstrapped, gamma=gamma)
 
 
 def _deferred_cells(
@@ -207,6 +232,7 @@ def guaranteed_improvements(
     thresholds: tuple[int, ...] = DEFAULT_THRESHOLDS,
     holdout: float = 0.0,
     pessimism: float = DEFAULT_PESSIMISM,
+    bootstrap: int = DEFAULT_BOOTSTRAP,
 ) -> list[GuaranteedImprovement]:
     """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
 
@@ -229,6 +255,8 @@ def guaranteed_improvements(
             whole log (the default: the allowance below keeps it calibrated, and holding
             out halves the data behind the policy; measured in docs/decisions.md).
         pessimism: β of the unseen-successor allowance (:func:`_unseen_allowance`), ≥ 0.
+        bootstrap: Number of redrawn logs measuring each candidate's optimizer's curse
+            (:func:`~core.improvement._optimism.optimism`; 0: none; unused with a hold-out).
 
     Returns:
         One :class:`GuaranteedImprovement` per ξ.
@@ -279,7 +307,24 @@ def guaranteed_improvements(
         allowance, unseen_var = _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
         pair_var = mom.pair_variance + unseen_var
         sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
-        cand = Candidate(threshold, mom.expected - allowance, allowance, sigma, math.nan)
+        curse = 0.0
+        if holdout == 0 and bootstrap > 0:
+            boot = n_build < threshold
+            curse = max(
+                optimism(
+                    score_counts,
+                    model_score,
+                    partial(_build, behaviour=pi_build, bootstrapped=boot, gamma=gamma),
+                    pi_score,
+                    alpha=alpha,
+                    gamma=gamma,
+                    start=d0,
+                    draws=bootstrap,
+                ),
+                0.0,
+            )
+        expected = mom.expected - allowance - curse
+        cand = Candidate(threshold, expected, allowance, curse, sigma, math.nan)
         scored.append((cand, policy, deferred, pair_var))
 
     # In deferred cells the operators act: their given policy, else the log's estimate of it.
@@ -299,6 +344,7 @@ def guaranteed_improvement(
     thresholds: tuple[int, ...] = DEFAULT_THRESHOLDS,
     holdout: float = 0.0,
     pessimism: float = DEFAULT_PESSIMISM,
+    bootstrap: int = DEFAULT_BOOTSTRAP,
 ) -> Improvement:
     """SigmaQ's method with the signature of the reference methods (one ξ).
 
@@ -314,6 +360,7 @@ def guaranteed_improvement(
         thresholds=thresholds,
         holdout=holdout,
         pessimism=pessimism,
+        bootstrap=bootstrap,
     )[0].to_improvement()
 
 
@@ -373,7 +420,8 @@ def _decide(
         )
     # More data helps when the model expects a gain that thin data (the allowance) or the
     # spread (σ) keeps from being guaranteed.
-    verdict = "collect-more-data" if best.expected + best.allowance > 0 else "not-better"
+    model_gain = best.expected + best.allowance + best.optimism
+    verdict = "collect-more-data" if model_gain > 0 else "not-better"
     top = _top_pairs(pair) if verdict == "collect-more-data" else []
     return replace(keep, verdict=verdict, best=best, collect_more_data=top)
 
@@ -395,6 +443,7 @@ def _registered(xi: float) -> Callable[..., Improvement]:
             start=start,
             alpha=float(params.get("alpha", DEFAULT_ALPHA)),
             pessimism=float(params.get("pessimism", DEFAULT_PESSIMISM)),
+            bootstrap=int(params.get("bootstrap", DEFAULT_BOOTSTRAP)),
             holdout=float(params.get("holdout", 0.0)),
         )
 

@@ -24,10 +24,10 @@ from numpy.typing import NDArray
 
 from core import Estimate, SparseRankOne, TransitionCounts
 
-__all__ = ["fit_observed"]
+__all__ = ["fallback_reward", "fit_observed", "pooled_noise"]
 
 
-def _pooled_noise(counts: TransitionCounts) -> float:
+def pooled_noise(counts: TransitionCounts) -> float:
     """Variance of one reward around its triple's mean, pooled over triples seen ≥ 2 times.
 
     Falls back to the spread of the triples' means (then 0): with every triple seen once the
@@ -77,7 +77,7 @@ def fit_observed(counts: TransitionCounts, *, alpha: float, gamma: float) -> Est
     cols = np.concatenate([counts.indices, untried // counts.n_actions])
     p = np.concatenate([(counts.count + alpha) / z[counts.rows()], np.ones(untried.size)])
     r = np.concatenate([counts.reward_sum / counts.count, np.full(untried.size, r_fb)])
-    var = np.concatenate([_pooled_noise(counts) / counts.count, np.zeros(untried.size)])
+    var = np.concatenate([pooled_noise(counts) / counts.count, np.zeros(untried.size)])
     zeros_rows, zeros_cols = np.zeros(n_pairs), np.zeros(n_cols)
 
     def op(values: NDArray[np.float64]) -> SparseRankOne:

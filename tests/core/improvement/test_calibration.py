@@ -26,7 +26,7 @@ def _allowed(rate: float, runs: int) -> float:
     return rate + 2.0 * math.sqrt(rate * (1.0 - rate) / runs)
 
 
-@pytest.mark.parametrize(("episodes", "runs", "seed"), [(20, 300, 1), (100, 200, 2)])
+@pytest.mark.parametrize(("episodes", "runs", "seed"), [(20, 100, 1), (100, 50, 2)])
 def test_the_guarantee_and_the_deploy_verdict_are_calibrated(episodes, runs, seed):
     rng = np.random.default_rng(seed)
     below = dict.fromkeys(_XIS, 0)

@@ -8,6 +8,7 @@ import pytest
 from core import TransitionCounts
 from core.improvement._candidates import constrained_greedy, spibb_policy
 from core.improvement._model import fit_observed
+from core.improvement._optimism import resample_counts
 
 
 def _counts() -> TransitionCounts:
@@ -70,3 +71,17 @@ def test_spibb_without_bootstrapping_is_the_greedy_optimum_of_the_model():
         v[:2] = (r + 0.9 * p @ v).reshape(2, 2).max(axis=1)
     best = (r + 0.9 * p @ v).reshape(2, 2).argmax(axis=1)
     np.testing.assert_array_equal(policy, np.eye(2)[best])
+
+
+def test_the_bootstrap_redraws_each_pair_s_total_over_its_observed_successors():
+    counts = _counts()
+    rng = np.random.default_rng(0)
+    draws = [resample_counts(counts, alpha=0.5, rng=rng) for _ in range(4000)]
+    for d in draws[:50]:
+        np.testing.assert_array_equal(d.pair_counts(), counts.pair_counts())
+        assert set(zip(d.rows(), d.indices, strict=True)) <= set(
+            zip(counts.rows(), counts.indices, strict=True)
+        )
+    # Row (0, 0): 4 draws over {cell 1, terminal} with p = (0.7, 0.3) (α = 0.5 per successor).
+    to_cell_1 = [d.count[(d.rows() == 0) & (d.indices == 1)].sum() for d in draws]
+    assert np.mean(to_cell_1) == pytest.approx(4 * 0.7, abs=0.05)
