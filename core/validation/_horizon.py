@@ -27,7 +27,8 @@ Every ``V_τ`` is shifted by its mean over the cells before it enters the varian
 then moves by a constant in k, which leaves the variance exactly unchanged but keeps the
 difference ``Σ p g² − (Σ p g)²`` free of the cancellation that a reward offset would cause.
 
-Memory: the value sequences, ``(T_max + 1) · (S + 1)`` floats per policy.
+Memory: the value sequences, ``(T_max + 1) · (S + 1)`` floats per policy, and the
+occupancy accumulators, a few ``S·A``-vectors plus ``S·A × k`` for the Gram factor.
 """
 
 from __future__ import annotations
@@ -233,8 +234,12 @@ def _variance(
     op = est.P
     entry_rows, entry_cols = op.entry_rows, op.indices
     p_t = sp.csr_array(op.sparse.T)
-    # Successor values V_τ, τ = 0 .. T−1, each shifted by its mean over the cells (exact).
-    shifted = [v[:t_max] - v[:t_max, :n_states].mean(axis=1, keepdims=True) for v in values]
+    # Successor values V_τ, τ = 0 .. T−1, each shifted by its mean over the cells (exact);
+    # in place, as the caller is done with the values: one (T + 1)(S + 1) array per policy.
+    shifted = []
+    for v in values:
+        v -= v[:, :n_states].mean(axis=1, keepdims=True)
+        shifted.append(v[:t_max])
     factor = _gram_factor(shifted, op.col_support) if np.any(op.row_weight) else None
     injection = _injections(s0, h, w, n_states, t_max)
 
@@ -290,17 +295,21 @@ def _gram_factor(
     """``L`` with ``L Lᵀ = G``, ``G = V C Vᵀ`` over all (policy, τ) rows, to ``_GRAM_RTOL``.
 
     Gram–Schmidt over the rows (twice, for orthogonality in floating point): a row whose
-    remainder is below ``_GRAM_RTOL`` of the largest row norm adds no basis vector. The
+    remainder is below ``_GRAM_RTOL`` of a bound on the largest row norm adds no basis
+    vector. The
     sequences converge geometrically, so the basis stays small (5 vectors for 459 steps on
     bench/validation.py's plant) and this costs O(T · k · S), where a dense eigensolver of
     the (T × T) Gram matrix took a second.
     """
-    rows = np.vstack(shifted) * np.sqrt(col_support)[None, :]
-    tol = _GRAM_RTOL * max(float(np.linalg.norm(rows, axis=1).max(initial=0.0)), 1e-300)
+    root = np.sqrt(col_support)
+    n_rows = sum(v.shape[0] for v in shifted)
+    largest = max(float(np.abs(v).max(initial=0.0)) for v in shifted)
+    tol = _GRAM_RTOL * max(largest * float(np.linalg.norm(root)), 1e-300)
     basis: list[NDArray[np.float64]] = []
-    coef = np.zeros((rows.shape[0], 0))
+    coef = np.zeros((n_rows, 0))
+    rows = (row for v in shifted for row in v)  # no stacked copy of the sequences
     for i, row in enumerate(rows):
-        rest = row.copy()
+        rest = row * root
         if basis:
             q = np.array(basis)
             proj = q @ rest
@@ -311,6 +320,6 @@ def _gram_factor(
         norm = float(np.linalg.norm(rest))
         if norm > tol:
             basis.append(rest / norm)
-            coef = np.hstack([coef, np.zeros((rows.shape[0], 1))])
+            coef = np.hstack([coef, np.zeros((n_rows, 1))])
             coef[i, -1] = norm
     return coef
