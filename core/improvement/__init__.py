@@ -11,31 +11,42 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
   Π≤b-SPIBB alias Lower-SPIBB, Approx-Soft-SPIBB) on the maximum-likelihood model.
 """
 
+from core.improvement._adjoint import ImprovementMoments, improvement_moments
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._guaranteed import (
+    DEFAULT_ALPHA,
+    DEFAULT_BOOTSTRAP,
+    DEFAULT_PESSIMISM,
     SIGMAQ_METHODS,
     GuaranteedImprovement,
     guaranteed_improvement,
     guaranteed_improvements,
 )
 from core.improvement._ml import MLModel
+from core.improvement._model import fit_observed
 from core.improvement.reference import REFERENCE_METHODS, ImprovementMethod
 from core.improvement.soft_spibb import approx_soft_spibb
 from core.improvement.spibb import basic_rl, pi_b_spibb, pi_leq_b_spibb, ramdp
 
 __all__ = [
+    "DEFAULT_ALPHA",
+    "DEFAULT_BOOTSTRAP",
+    "DEFAULT_PESSIMISM",
     "REFERENCE_METHODS",
     "SIGMAQ_METHODS",
     "Batch",
     "GuaranteedImprovement",
     "Improvement",
+    "ImprovementMoments",
     "ImprovementMethod",
     "MLModel",
     "approx_soft_spibb",
     "basic_rl",
     "empirical_behaviour",
+    "fit_observed",
     "guaranteed_improvement",
     "guaranteed_improvements",
+    "improvement_moments",
     "pi_b_spibb",
     "pi_leq_b_spibb",
     "ramdp",
