@@ -24,7 +24,8 @@ from core.coverage import Coverage, coverage
 from core.errors import SpecError
 from core.estimate import Estimate, fit
 from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid
-from core.log_pass import Episodes, Holdout, Tally, tally
+from core.improvement import Batch
+from core.log_pass import Episodes, Holdout, Steps, Tally, tally
 from core.spec import EstimatorSpec, GridSpec, LogSpec
 
 __all__ = ["FitProgress", "FittedModel", "Source", "fit_model"]
@@ -74,6 +75,24 @@ class FittedModel:
         start = self.episodes.start_cell
         return np.bincount(start[start >= 0], minlength=self.grid.n_cells).astype(np.float64)
 
+    def batch(self) -> Batch:
+        """Every logged transition on the grid, held-out episodes included.
+
+        What the improvement methods and the off-policy checks read.
+
+        Raises:
+            SpecError: The model was stored before transitions were kept: fit it again.
+        """
+        steps = self.tally.steps
+        if steps is None:
+            msg = "the stored model holds no transitions (fitted by an older version): fit again"
+            raise SpecError(msg)
+        return Batch.from_arrays(
+            *(getattr(steps, name) for name in Steps.FIELDS),
+            n_states=self.grid.n_cells,
+            n_actions=self.grid.n_actions,
+        )
+
     def estimate(self) -> Estimate:
         """The model's estimate under its estimator spec."""
         transitions, rewards = self.estimator.to_core()
@@ -95,6 +114,11 @@ class FittedModel:
             "episodes.reward_indptr": e.reward_indptr,
             "episodes.rewards": e.rewards,
             "tally.clipped": t.clipped,
+            **(
+                {}
+                if t.steps is None
+                else {f"steps.{name}": getattr(t.steps, name) for name in Steps.FIELDS}
+            ),
         }
 
     def to_metadata(self) -> dict[str, Any]:
@@ -151,6 +175,7 @@ class FittedModel:
                 int(metadata["clipped_rows"]),
                 int(metadata["clipped_successors"]),
                 int(metadata["clipped_actions"]),
+                _stored_steps(arrays),
             )
             holdout = Holdout(**metadata["holdout"])
             log = LogSpec.model_validate(metadata["log"])
@@ -166,6 +191,18 @@ class FittedModel:
             )
             raise SpecError(msg)
         return cls(log, grid_spec, estimator, grid, t, holdout)
+
+
+def _stored_steps(arrays: Mapping[str, NDArray[Any]]) -> Steps | None:
+    if f"steps.{Steps.FIELDS[0]}" not in arrays:
+        return None
+    dtypes = (np.int64, np.int64, np.float64, np.int64, np.bool_, np.int64)
+    return Steps(
+        *(
+            np.asarray(arrays[f"steps.{n}"], dtype=t)
+            for n, t in zip(Steps.FIELDS, dtypes, strict=True)
+        )
+    )
 
 
 def fit_model(

@@ -32,7 +32,7 @@ from core.counts import TransitionCounts
 from core.errors import LogReadError, SpecError
 from core.grid import Grid
 
-__all__ = ["Episodes", "Holdout", "Tally", "tally"]
+__all__ = ["Episodes", "Holdout", "Steps", "Tally", "tally"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
@@ -110,6 +110,32 @@ class Episodes:
 
 
 @dataclass(frozen=True, eq=False)
+class Steps:
+    """Every transition of the log on the grid, in log order (held-out episodes included).
+
+    What an improvement method and the off-policy checks need (:class:`core.improvement.Batch`
+    is built from it): 4 integers, a float and a flag per transition, never the states.
+
+    Attributes:
+        state: Shape ``(N,)``; cell of the state.
+        action: Shape ``(N,)``; action index.
+        reward: Shape ``(N,)``; reward.
+        next_state: Shape ``(N,)``; successor cell (0 where ``terminated``).
+        terminated: Shape ``(N,)``; whether the successor is terminal.
+        episode: Shape ``(N,)``; episode id (as in :class:`Episodes`).
+    """
+
+    state: NDArray[np.int64]
+    action: NDArray[np.int64]
+    reward: NDArray[np.float64]
+    next_state: NDArray[np.int64]
+    terminated: NDArray[np.bool_]
+    episode: NDArray[np.int64]
+
+    FIELDS = ("state", "action", "reward", "next_state", "terminated", "episode")
+
+
+@dataclass(frozen=True, eq=False)
 class Tally:
     """Everything the pass over the log collects.
 
@@ -123,6 +149,7 @@ class Tally:
         clipped_successors: Transitions whose successor had a clipped value (``ns.*``; in a
             time series these are mostly the next row's state again).
         clipped_actions: Continuous actions outside a binned action's edges.
+        steps: Every transition (None for a model stored before they were kept).
     """
 
     counts: TransitionCounts
@@ -133,6 +160,7 @@ class Tally:
     clipped_rows: int
     clipped_successors: int
     clipped_actions: int
+    steps: Steps | None = None
 
 
 class _CountStack:
@@ -170,6 +198,7 @@ class _Acc:
     lengths: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     last: tuple[int, int] | None = None
     rewards: list[NDArray[np.float64]] = field(default_factory=list)
+    steps: list[tuple[NDArray[np.generic], ...]] = field(default_factory=list)
     seen: int = -1
     rows: int = 0
     dropped: int = 0
@@ -216,6 +245,18 @@ def tally(
         acc.clipped_rows,
         acc.clipped_successors,
         acc.clipped_actions,
+        _steps(acc),
+    )
+
+
+def _steps(acc: _Acc) -> Steps:
+    dtypes = (np.int64, np.int64, np.float64, np.int64, np.bool_, np.int64)
+    columns = zip(*acc.steps, strict=True) if acc.steps else [()] * len(dtypes)
+    return Steps(
+        *(
+            np.concatenate([np.zeros(0, dtype=t), *c]).astype(t)
+            for t, c in zip(dtypes, columns, strict=True)
+        )
     )
 
 
@@ -254,7 +295,8 @@ def _add_chunk(
     is_transition = acted & (has_next | terminated)
     acc.dropped += int(np.count_nonzero(~is_transition))
     keep = is_transition & ~rule.held_out(episode)
-    to_cell = keep & has_next & ~terminated
+    # Successors of every transition (held-out ones too: the improvement's own split needs them).
+    to_cell = is_transition & has_next & ~terminated
     next_cell = np.zeros(len(chunk), dtype=np.int64)
     if to_cell.all():
         # The usual time-series chunk: no row selection, so no copies of the state block.
@@ -263,17 +305,23 @@ def _add_chunk(
         next_cell[to_cell], clipped_next = grid.locate(nexts[to_cell])
     else:
         clipped_next = np.zeros(0, dtype=bool)
-    acc.clipped_successors += int(np.count_nonzero(clipped_next))
+    acc.clipped_successors += int(np.count_nonzero(clipped_next & keep[to_cell]))
+    action_index = grid.action_index(np.where(is_transition, action, grid.action.points[0]))
+    acc.steps.append(
+        tuple(
+            x[is_transition] for x in (state, action_index, reward, next_cell, terminated, episode)
+        )
+    )
     if not keep.all():
         state, action, next_cell = state[keep], action[keep], next_cell[keep]
-        reward, terminated = reward[keep], terminated[keep]
+        reward, terminated, action_index = reward[keep], terminated[keep], action_index[keep]
     if not grid.action.discrete:
         lo, hi = grid.action.points[0], grid.action.points[-1]
         acc.clipped_actions += int(np.count_nonzero((action < lo) | (action > hi)))
     acc.counts.push(
         TransitionCounts.from_transitions(
             state,
-            grid.action_index(action),
+            action_index,
             next_cell,
             reward,
             terminated,

@@ -1,12 +1,13 @@
-"""The pipeline: log → grid → counts → model → certain-optimal policies → report.
+"""The pipeline: log → grid → counts → model → improved (or certain-optimal) policies → report.
 
 These are the functions the CLI and the HTTP service call:
 
 * :func:`~core.fitted.fit_model` reads the log into a :class:`~core.fitted.FittedModel`
   (:mod:`core.fitted`, which also persists it).
-* :func:`solve_model` estimates the model, solves it for each ξ, evaluates the solved, the
-  ξ = 0 and the behaviour policies the same way, runs the model check and has
-  :mod:`core.report.assemble` build the :class:`~core.report.Report`.
+* :func:`solve_model` chooses a policy per ξ (objective "improvement": the improvement
+  stage, :mod:`core.improvement_stage`; "certain-optimal": the Q − ξσQ solve), evaluates it
+  and the behaviour policy the same way, checks the model and the claimed improvement on
+  held-out units, and has :mod:`core.report.assemble` build the :class:`~core.report.Report`.
 * :func:`~core.serving.act` looks states up in a report's policy (:mod:`core.serving`);
   :func:`run` does it all for a log file.
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -26,9 +28,9 @@ from numpy.typing import NDArray
 from core import solvers
 from core.fitted import FitProgress, FittedModel, fit_model
 from core.grid import DEFAULT_MAX_CELLS
-from core.model_check import check_model
+from core.improvement_stage import improve
 from core.report import Report, ReportWarning
-from core.report.assemble import assemble_report
+from core.report.assemble import Solved, assemble_report
 from core.serving import PolicyLookup, act
 from core.solvers import Evaluation, SolveResult
 from core.spec import (
@@ -77,10 +79,13 @@ def solve_model(
 ) -> Report:
     """Solve the fitted model for every ξ of the solve spec and build the report.
 
-    For each ξ: the certain-optimal policy (``solve.method``, ``policy``), evaluated
-    with ``solve.evaluation``; the ξ = 0 policy and the behaviour policy are evaluated
-    with the same method, so the three summary figures are comparable. The curve of
-    guaranteed start value against Φ(ξ) is the paper's Fig. 2.
+    Objective ``"improvement"`` (:mod:`core.improvement_stage`): the improvement method chooses
+    a policy per ξ on the training part of the log, the policy is evaluated on the same model
+    and checked on the held-out part. Objective ``"certain-optimal"``: for each ξ the
+    certain-optimal policy (``solve.method``, ``policy``), evaluated with
+    ``solve.evaluation``, with the ξ = 0 policy evaluated the same way; its improvement over
+    the operators is the model's, uncorrected. Both: the behaviour policy is evaluated the
+    same way, and the model check is core.validation's on held-out units.
 
     Args:
         model: The fitted model.
@@ -95,8 +100,10 @@ def solve_model(
         SolverError: The solver rejects the arguments.
         SpecError: A start state cannot be placed on the grid.
     """
-    estimate = model.estimate()
     start, start_text, start_warn = _start(model, solve)
+    if solve.objective == "improvement":
+        return _improvement_report(model, solve, start, start_text, start_warn, progress)
+    estimate = model.estimate()
     xis = solve.xis
     track = _Progress(progress, len(xis) + (0 not in xis) + 2)
 
@@ -118,34 +125,74 @@ def solve_model(
 
     results = [run_one(x) for x in xis]
     zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
-    method = zero.evaluation.method
     behaviour = solvers.evaluate(
-        estimate, model.coverage.behaviour, gamma=solve.gamma, method=method, start=start
+        estimate,
+        model.coverage.behaviour,
+        gamma=solve.gamma,
+        method=zero.evaluation.method,
+        start=start,
     )
     track.finish(0, behaviour.residual)
-
-    def behaviour_value(d0: NDArray[np.float64]) -> Evaluation:
-        # The model check's start cells are often exactly the report's (all episodes checked
-        # in-sample): reuse that evaluation rather than invert the same system again.
-        if np.array_equal(d0, start):
-            return behaviour
-        return solvers.evaluate(
-            estimate, model.coverage.behaviour, gamma=solve.gamma, method=method, start=d0
-        )
-
-    check = check_model(
-        behaviour_value, model.episodes, n_states=model.grid.n_cells, gamma=solve.gamma
-    )
+    stage = improve(model, solve, start, policies=[r.policy for r in results])
     track.finish(0, 0.0)
-
     return assemble_report(
         model,
         solve,
         description=estimate.description,
-        results=results,
+        solved=[Solved.from_result(r) for r in results],
         zero=zero.evaluation,
         behaviour=behaviour,
-        check=check,
+        stage=stage,
+        start_text=start_text,
+        start_warnings=start_warn,
+    )
+
+
+def _improvement_report(
+    model: FittedModel,
+    solve: SolveSpec,
+    start: NDArray[np.float64],
+    start_text: str,
+    start_warn: list[ReportWarning],
+    progress: SolveProgress | None,
+) -> Report:
+    """The report of objective ``"improvement"``: choose, evaluate and check per ξ."""
+    track = _Progress(progress, 2)
+    stage = improve(model, solve, start)
+    track.finish(0, 0.0)
+    n_states = model.grid.n_cells
+    method: Literal["full", "diagonal"] = (
+        "full"
+        if solve.evaluation == "full"
+        or (solve.evaluation == "auto" and n_states <= solvers.FULL_EVALUATION_MAX_STATES)
+        else "diagonal"
+    )
+
+    def evaluate(policy: NDArray[np.float64]) -> Evaluation:
+        return solvers.evaluate(stage.model, policy, gamma=solve.gamma, method=method, start=start)
+
+    behaviour = evaluate(stage.behaviour)
+    done: list[tuple[NDArray[np.float64], Evaluation]] = []
+    solved = []
+    for outcome in stage.outcomes:
+        c = outcome.choice
+        # Deferred cells: the operators act, as the whole log estimates them.
+        policy = np.where(c.deferred[:, None], stage.behaviour, c.policy)
+        # A sweep often recommends the same policy at several ξ: evaluate it once.
+        ev = next((e for p, e in done if np.array_equal(p, policy)), None)
+        if ev is None:
+            ev = evaluate(policy)
+            done.append((policy, ev))
+        solved.append(Solved.from_evaluation(c.xi, policy, ev, stage.method))
+    track.finish(0, 0.0)
+    return assemble_report(
+        model,
+        solve,
+        description=stage.model.description,
+        solved=solved,
+        zero=None,
+        behaviour=behaviour,
+        stage=stage,
         start_text=start_text,
         start_warnings=start_warn,
     )

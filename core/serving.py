@@ -7,7 +7,7 @@ that many ``act`` queries never walk the report's cells again.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,6 +34,9 @@ class PolicyLookup:
         q_u: Q − ξσQ, shape ``(S, A)``.
         best: Suggested action per cell, shape ``(S,)``: highest π, lowest index on ties.
         action_values: The logged code of each action.
+        visits: Logged transitions per cell, shape ``(S,)``.
+        deferred: Shape ``(S,)``; cells the policy leaves to the operators (``probs`` there
+            are the operators' distribution estimated from the log).
     """
 
     grid: Grid
@@ -43,6 +46,8 @@ class PolicyLookup:
     q_u: NDArray[np.float64]
     best: NDArray[np.int64]
     action_values: list[float]
+    visits: NDArray[np.int64]
+    deferred: NDArray[np.bool_]
 
     @classmethod
     def from_report(cls, report: Report, grid: Grid, *, xi: float | None = None) -> PolicyLookup:
@@ -65,23 +70,40 @@ class PolicyLookup:
             # argmax returns the first maximum: the lowest index on ties.
             best=np.argmax(probs, axis=1).astype(np.int64),
             action_values=[a.value for a in report.actions],
+            visits=np.array([c.visits for c in sol.cells], dtype=np.int64),
+            deferred=np.array([c.deferred for c in sol.cells], dtype=bool),
         )
 
-    def lookup(self, states: ArrayLike) -> list[dict[str, Any]]:
+    def lookup(
+        self, states: ArrayLike, *, fallback: Literal["operators", "refuse"] = "operators"
+    ) -> list[dict[str, Any]]:
         """Look states up: see :func:`act` for the fields of each result.
 
         Raises:
-            SpecError: Bad states (shape or values the grid rejects).
+            SpecError: Bad states (shape or values the grid rejects), or with
+                ``fallback="refuse"`` a state in a cell without data.
         """
         x = np.asarray(states, dtype=np.float64)
         if x.ndim == 1:
             x = x.reshape(1, -1)
         cells, clipped = self.grid.locate(x)
+        empty = np.flatnonzero(self.visits[cells] == 0)
+        if fallback == "refuse" and empty.size:
+            i = int(empty[0])
+            msg = (
+                f"no data in this cell: defer to the operator (state {i}, cell "
+                f"{int(cells[i])} {list(self.grid.cell_index(int(cells[i])))!r} has no logged "
+                "transition)"
+            )
+            raise SpecError(msg, state=i, cell=int(cells[i]))
         return [
             {
                 "cell": int(c),
                 "index": list(self.grid.cell_index(int(c))),
                 "clipped": bool(clipped[i]),
+                "visits": int(self.visits[c]),
+                "supported": bool(self.visits[c] > 0),
+                "deferred": bool(self.deferred[c]),
                 "probs": self.probs[c].tolist(),
                 "action": int(self.best[c]),
                 "action_value": self.action_values[int(self.best[c])],
@@ -94,7 +116,12 @@ class PolicyLookup:
 
 
 def act(
-    report: Report, grid: Grid, states: ArrayLike, *, xi: float | None = None
+    report: Report,
+    grid: Grid,
+    states: ArrayLike,
+    *,
+    xi: float | None = None,
+    fallback: Literal["operators", "refuse"] = "operators",
 ) -> list[dict[str, Any]]:
     """Look states up in a report's policy.
 
@@ -104,16 +131,21 @@ def act(
         states: Shape ``(n, d)`` (or ``(d,)`` for one state), one value per grid dimension
             in the grid's order.
         xi: Which solution of the report (required when it holds several).
+        fallback: In a cell without data: ``"operators"`` answers the operators'
+            distribution estimated from the log (``deferred``); ``"refuse"`` raises.
 
     Returns:
-        Per state: ``cell`` (id), ``index`` (bins), ``clipped``, ``probs``, ``action``
+        Per state: ``cell`` (id), ``index`` (bins), ``clipped``, ``visits`` (logged
+        transitions from the cell), ``supported`` (visits > 0), ``deferred`` (the policy
+        leaves the cell to the operators), ``probs``, ``action``
         (suggested index: highest π, lowest index on ties), ``action_value`` (its logged
         code), ``q``, ``sigma_q``, ``q_u`` (lists per action).
 
     Raises:
-        SpecError: Bad states, or ``xi`` not in the report.
+        SpecError: Bad states, ``xi`` not in the report, or a cell without data with
+            ``fallback="refuse"``.
     """
-    return PolicyLookup.from_report(report, grid, xi=xi).lookup(states)
+    return PolicyLookup.from_report(report, grid, xi=xi).lookup(states, fallback=fallback)
 
 
 # --- helpers ------------------------------------------------------------------------------

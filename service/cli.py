@@ -134,11 +134,11 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         _write(args.html, render_report(report, source=args.log.name))
     if not args.quiet:
         for sol in report.solutions:
-            s = sol.summary
+            imp = sol.improvement
             print(
-                f"sigmaq: ξ = {s.xi:g} (Φ = {s.confidence:.3f}): guaranteed start value "
-                f"{s.solved.guaranteed:.6g}, expected {s.solved.expected:.6g}; behaviour policy "
-                f"expected {s.behaviour.expected:.6g} ({s.evaluation} evaluation)",
+                f"sigmaq: ξ = {sol.xi:g}: {imp.verdict} ({imp.method}): E[ΔV] "
+                f"{imp.expected:+.6g} ± {imp.sigma:.3g}, P(ΔV > 0) = {imp.probability:.3f}, "
+                f"guaranteed {imp.guaranteed:+.6g}; held-out check: {imp.validated}",
                 file=err,
             )
         check = report.model_check

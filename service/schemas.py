@@ -425,6 +425,14 @@ class ActRequest(_Schema):
         description="Which ξ of a sweep to use; required when the policy holds several.",
         examples=[None],
     )
+    fallback: Literal["operators", "refuse"] = Field(
+        default="operators",
+        description=(
+            "In a cell without data: 'operators' answers the operators' distribution "
+            "estimated from the log (deferred: true); 'refuse' answers 422."
+        ),
+        examples=["operators"],
+    )
 
     @model_validator(mode="after")
     def _exactly_one(self) -> ActRequest:
@@ -449,6 +457,17 @@ class ActResult(_Schema):
     index: list[int] = Field(description="Bin index per dimension.", examples=[[2, 2]])
     clipped: bool = Field(
         description="Whether a value lay outside the grid (clipped to the border).",
+        examples=[False],
+    )
+    visits: int = Field(description="Logged transitions from the cell.", examples=[37])
+    supported: bool = Field(
+        description="Whether the log has data in the cell (visits > 0).", examples=[True]
+    )
+    deferred: bool = Field(
+        description=(
+            "Whether the policy leaves the cell to the operators: probs are their "
+            "distribution estimated from the log."
+        ),
         examples=[False],
     )
     probs: list[float] = Field(description="π(a|cell) per action index.", examples=[[0.0, 1.0]])

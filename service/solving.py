@@ -138,6 +138,6 @@ def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActReques
             f"{grid.names!r}), got lengths {widths!r}"
         )
         raise SpecError(msg, expected=len(grid.dims), found=widths)
-    results = lookup.lookup(vectors)
+    results = lookup.lookup(vectors, fallback=body.fallback)
     data = [ActResult(state=v, **r) for v, r in zip(vectors, results, strict=True)]
     return ActionsPublic(data=data, count=len(data))

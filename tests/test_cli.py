@@ -112,7 +112,7 @@ def test_python_dash_m_service_runs_the_cli_with_exit_code_0(tmp_path: Path) -> 
     assert result.returncode == 0, result.stderr
     report = Report.model_validate_json(result.stdout)
     assert report.solution().xi == 1.0
-    assert "sigmaq: ξ = 1 (Φ = 0.841): guaranteed start value" in result.stderr
+    assert "sigmaq: ξ = 1: collect-more-data (certain-optimal): E[ΔV] " in result.stderr
     assert "Traceback" not in result.stderr
 
 

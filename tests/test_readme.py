@@ -172,7 +172,8 @@ def test_the_example_client_runs_the_whole_flow_and_cleans_up(client: TestClient
     lines = out.getvalue().splitlines()
     assert lines[0].startswith("guaranteed start value ")
     assert lines[1] == (
-        "xi,cell,s.index,s.low,s.high,visits,p[1],p[2],q_u[1],q_u[2],action,action_value,action_q_u"
+        "xi,cell,s.index,s.low,s.high,visits,deferred,p[1],p[2],q_u[1],q_u[2],action,action_value,"
+        "action_q_u"
     )
     assert [line.split(":")[0] for line in lines[4:]] == ["state [1.0]", "state [2.0]"]
 

@@ -7,12 +7,15 @@
 """
 
 from core.report.schema import (
+    REPORT_VERSION,
     ActionInfo,
     CellPolicy,
+    CollectMore,
     Convergence,
     CoverageInfo,
     CurvePoint,
     DimInfo,
+    ImprovementInfo,
     ModelCheckInfo,
     PolicyValue,
     Report,
@@ -24,12 +27,15 @@ from core.report.schema import (
 )
 
 __all__ = [
+    "REPORT_VERSION",
     "ActionInfo",
     "CellPolicy",
+    "CollectMore",
     "Convergence",
     "CoverageInfo",
     "CurvePoint",
     "DimInfo",
+    "ImprovementInfo",
     "ModelCheckInfo",
     "PolicyValue",
     "Report",

@@ -6,20 +6,23 @@ Every figure and warning a report shows is worded here, so "change the report" i
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.stats import norm
 
 from core.grid import Grid
-from core.model_check import ModelCheck
 from core.report.schema import (
     ActionInfo,
     CellPolicy,
+    CollectMore,
     Convergence,
     CoverageInfo,
     CurvePoint,
     DimInfo,
+    ImprovementInfo,
     ModelCheckInfo,
     PolicyValue,
     Report,
@@ -28,13 +31,68 @@ from core.report.schema import (
     Summary,
     finite,
 )
+from core.report.verdict import verdict
 from core.solvers import Evaluation, SolveResult
 from core.spec import PipelineSpec, SolveSpec
+from core.validation import ModelCheck
 
 if TYPE_CHECKING:
     from core.fitted import FittedModel
+    from core.improvement_stage import Outcome, Stage
 
-__all__ = ["assemble_report"]
+__all__ = ["Solved", "assemble_report"]
+
+
+@dataclass(frozen=True, eq=False)
+class Solved:
+    """One ξ's policy with its values, whichever objective chose it.
+
+    Attributes:
+        xi: ξ.
+        policy: Shape ``(S, A)``.
+        q: Shape ``(S, A)``; Q (the solver's, or the evaluation's).
+        sigma_q: Shape ``(S, A)``.
+        q_u: Shape ``(S, A)``; ``q − ξ σQ``.
+        evaluation: The evaluation of ``policy`` held fixed.
+        converged: Whether the solver met its tolerance (True without a solver).
+        status: The solver's status code (0 without a solver).
+        message: The solver's status message, or how the policy was chosen.
+        nit: Outer iterations (0 without a solver).
+        residual: Last residual, None without iterations.
+    """
+
+    xi: float
+    policy: NDArray[np.float64]
+    q: NDArray[np.float64]
+    sigma_q: NDArray[np.float64]
+    q_u: NDArray[np.float64]
+    evaluation: Evaluation
+    converged: bool
+    status: int
+    message: str
+    nit: int
+    residual: float | None
+
+    @classmethod
+    def from_result(cls, r: SolveResult) -> Solved:
+        """A certain-optimal solve's result."""
+        residual = finite(float(r.residuals[-1])) if r.nit else None
+        return cls(
+            r.xi, r.policy, r.q, r.sigma_q, r.q_u, r.evaluation,
+            r.converged, r.status, r.message, r.nit, residual,
+        )  # fmt: skip
+
+    @classmethod
+    def from_evaluation(
+        cls, xi: float, policy: NDArray[np.float64], ev: Evaluation, method: str
+    ) -> Solved:
+        """A policy chosen by an improvement method, with its evaluation's Q and σQ."""
+        message = f"chosen by the improvement method {method!r}, evaluated exactly ({ev.method})"
+        return cls(
+            xi, policy, ev.q, ev.sigma_q, ev.q - xi * ev.sigma_q, ev,
+            True, 0, message, 0, finite(ev.residual),
+        )  # fmt: skip
+
 
 _EXAMPLES = 5
 """How many example cells a warning names."""
@@ -48,10 +106,10 @@ def assemble_report(
     solve: SolveSpec,
     *,
     description: str,
-    results: list[SolveResult],
-    zero: Evaluation,
+    solved: list[Solved],
+    zero: Evaluation | None,
     behaviour: Evaluation,
-    check: ModelCheck,
+    stage: Stage,
     start_text: str,
     start_warnings: list[ReportWarning],
 ) -> Report:
@@ -61,10 +119,11 @@ def assemble_report(
         model: The fitted model.
         solve: The solve spec the results were computed with.
         description: The estimator's description (:attr:`core.estimate.Estimate.description`).
-        results: One solve per ξ of ``solve``, in its order.
-        zero: The evaluation of the ξ = 0 (expectation-optimal) policy.
+        solved: One policy per ξ of ``solve``, in its order.
+        zero: The evaluation of the ξ = 0 certain-optimal policy (None with objective
+            "improvement").
         behaviour: The evaluation of the behaviour policy, same method and start.
-        check: The model check.
+        stage: The improvement stage (claims, validations, model check), one outcome per ξ.
         start_text: How the start-state distribution was chosen.
         start_warnings: Warnings raised while choosing it.
 
@@ -74,17 +133,21 @@ def assemble_report(
     Raises:
         ValueError: A solver figure is not finite (a solver bug).
     """
-    method = zero.method
-    solutions = [_solution(model, r, zero, behaviour, start_text) for r in results]
+    method = behaviour.method
+    check = stage.model_check
+    solutions = [
+        _solution(model, r, o, zero, behaviour, start_text, stage.method)
+        for r, o in zip(solved, stage.outcomes, strict=True)
+    ]
     curve = [
         CurvePoint(
             xi=r.xi,
-            confidence=r.confidence,
+            confidence=float(norm.cdf(r.xi)),
             guaranteed=_f(r.evaluation.start_guaranteed(r.xi)),
             expected=_f(r.evaluation.start_expected),
             sigma=_f(r.evaluation.start_sigma),
         )
-        for r in results
+        for r in solved
     ]
     spec = PipelineSpec(log=model.log, grid=model.grid_spec, estimator=model.estimator, solve=solve)
     return Report(
@@ -128,22 +191,52 @@ def _examples(model: FittedModel, cells: NDArray[np.int64]) -> str:
     return shown + (", ..." if cells.size > _EXAMPLES else "")
 
 
+def _improvement(model: FittedModel, outcome: Outcome, method: str) -> ImprovementInfo:
+    c = outcome.choice
+    word, reason, status, text = verdict(outcome)
+    more = [
+        CollectMore(cell=s, index=list(model.grid.cell_index(s)), action=a, share=_f(share))
+        for s, a, share in c.collect_more
+    ]
+    return ImprovementInfo(
+        method=method,
+        verdict=word,
+        verdict_reason=reason,
+        xi=c.xi,
+        xi_corrected=_f(c.xi_corrected),
+        corrected=c.corrected,
+        expected=_f(c.expected),
+        sigma=_f(c.sigma),
+        probability=_f(c.probability),
+        guaranteed=_f(c.guaranteed),
+        validated=status,
+        validation=text,
+        deferred_cells=int(c.deferred.sum()),
+        collect_more=more if word == "collect-more-data" else [],
+    )
+
+
 def _solution(
     model: FittedModel,
-    r: SolveResult,
-    zero: Evaluation,
+    r: Solved,
+    outcome: Outcome,
+    zero: Evaluation | None,
     behaviour: Evaluation,
     start_text: str,
+    method: str,
 ) -> Solution:
     grid, cov = model.grid, model.coverage
     pi = np.asarray(r.policy)
     best = np.argmax(pi, axis=1)
+    deferred = outcome.choice.deferred
+    improvement = _improvement(model, outcome, method)
     cells = [
         CellPolicy(
             cell=s,
             index=list(grid.cell_index(s)),
             bounds=grid.bounds(s),
             visits=int(cov.cell_visits[s]),
+            deferred=bool(deferred[s]),
             action_visits=[int(v) for v in cov.pair_visits[s]],
             q=[_f(v) for v in r.q[s]],
             sigma_q=[_f(v) for v in r.sigma_q[s]],
@@ -157,13 +250,12 @@ def _solution(
     base = _value("behaviour", behaviour, r.xi)
     summary = Summary(
         xi=r.xi,
-        confidence=r.confidence,
+        confidence=float(norm.cdf(r.xi)),
         start=start_text,
         evaluation=r.evaluation.method,
         solved=solved,
-        expectation_optimal=_value("expectation-optimal", zero, r.xi),
+        expectation_optimal=None if zero is None else _value("expectation-optimal", zero, r.xi),
         behaviour=base,
-        guaranteed_gain=_f(solved.guaranteed - base.expected),
     )
     warnings = []
     untried = np.flatnonzero(((pi > _MASS) & cov.untried).any(axis=1))
@@ -185,29 +277,23 @@ def _solution(
                 message=f"the solver did not converge at ξ = {r.xi:g}: {r.message}",
             )
         )
-    if summary.guaranteed_gain <= 0:
+    if improvement.verdict != "deploy":
+        code = "contradicted" if improvement.validated == "contradicted" else "no-gain"
         warnings.append(
-            ReportWarning(
-                code="no-gain",
-                message=(
-                    f"at ξ = {r.xi:g} the policy's guaranteed value {solved.guaranteed:.6g} "
-                    f"does not exceed the behaviour policy's expected value {base.expected:.6g}"
-                    ": it is not guaranteed better than today's operation"
-                ),
-            )
+            ReportWarning(code=code, message=f"at ξ = {r.xi:g}: {improvement.verdict_reason}")
         )
-    residual = finite(float(r.residuals[-1])) if r.nit else None
     return Solution(
         xi=r.xi,
-        confidence=r.confidence,
+        confidence=float(norm.cdf(r.xi)),
         cells=cells,
         summary=summary,
+        improvement=improvement,
         convergence=Convergence(
             converged=r.converged,
             status=r.status,
             message=r.message,
             iterations=r.nit,
-            residual=residual,
+            residual=r.residual,
         ),
         warnings=warnings,
     )
@@ -264,15 +350,13 @@ def _check_info(check: ModelCheck, gamma: float) -> ModelCheckInfo:
         applicable=check.applicable,
         passed=check.passed,
         sample=check.sample,
-        episodes=check.episodes,
-        skipped_short=check.skipped_short,
+        episodes=check.units,
         observed_mean=finite(check.observed_mean),
-        observed_se=finite(check.observed_se),
-        predicted=finite(check.predicted),
+        observed_se=finite(check.residual_se),
+        predicted=finite(check.predicted_mean),
         predicted_sigma=finite(check.predicted_sigma),
-        tail=finite(check.tail),
         z=finite(check.z),
-        method=check.method,
+        z_critical=check.z_critical,
         gamma=gamma,
         description=check.description,
     )

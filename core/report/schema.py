@@ -6,11 +6,12 @@ document):
 * :class:`Report` — the resolved spec, the grid as fitted (``dims``, ``actions``), the
   data's coverage, the model check, one :class:`Solution` per ξ, the percentile-performance
   curve (the paper's Fig. 2) and report-wide warnings.
-* :class:`Solution` — for one ξ: per cell its bin ``index``, ``bounds``, ``visits`` and per
-  action ``q``, ``sigma_q``, ``q_u = q − ξ·σQ`` and ``probs = π(a|s)``; the ``summary``
-  (guaranteed and expected value of the start-state distribution for the new policy, the
-  ξ = 0 policy and the behaviour policy, all evaluated the same way); convergence
-  diagnostics; warnings.
+* :class:`Solution` — for one ξ: per cell its bin ``index``, ``bounds``, ``visits``, whether
+  it is ``deferred`` to the operators, and per action ``q``, ``sigma_q``, ``q_u = q − ξ·σQ``
+  and ``probs = π(a|s)``; the ``summary`` (guaranteed and expected value of the start-state
+  distribution for the new policy and the behaviour policy, evaluated the same way); the
+  :class:`ImprovementInfo` block (the improvement over today's operation, its guarantee,
+  its held-out validation and the verdict); convergence diagnostics; warnings.
 
 Decision: a report always holds a *list* of solutions, one per ξ (one for a single ξ), so a
 sweep and a single solve have one schema; ``solutions[i].xi`` says which is which.
@@ -24,6 +25,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from typing import Literal
 
 from pydantic import (
     BaseModel,
@@ -35,12 +37,15 @@ from core.errors import SpecError
 from core.spec import PipelineSpec
 
 __all__ = [
+    "REPORT_VERSION",
     "ActionInfo",
     "CellPolicy",
+    "CollectMore",
     "Convergence",
     "CoverageInfo",
     "CurvePoint",
     "DimInfo",
+    "ImprovementInfo",
     "ModelCheckInfo",
     "PolicyValue",
     "Report",
@@ -50,6 +55,11 @@ __all__ = [
     "finite",
     "policy_table",
 ]
+
+
+REPORT_VERSION = 2
+"""2: the improvement block, ``deferred`` cells and core.validation's model check (issue 11);
+1: ``summary.guaranteed_gain``."""
 
 
 def finite(x: float | None) -> float | None:
@@ -98,6 +108,12 @@ class CellPolicy(_Model):
         description="(low, high) per dimension; (v, v) for a discrete value v."
     )
     visits: int = Field(description="Observed transitions from this cell.")
+    deferred: bool = Field(
+        description=(
+            "Whether the policy leaves this cell to the operators: probs are their "
+            "distribution estimated from the log (no data, or no supported improvement here)."
+        )
+    )
     action_visits: list[int] = Field(description="Observed transitions per action.")
     q: list[float] = Field(description="Q(s, a): expected discounted value.")
     sigma_q: list[float] = Field(description="σQ(s, a): its statistical uncertainty.")
@@ -129,14 +145,62 @@ class Summary(_Model):
         )
     )
     solved: PolicyValue = Field(description="The policy solved for at this ξ.")
-    expectation_optimal: PolicyValue = Field(description="The ξ = 0 policy.")
+    expectation_optimal: PolicyValue | None = Field(
+        description="The ξ = 0 certain-optimal policy (null with objective 'improvement')."
+    )
     behaviour: PolicyValue = Field(description="The behaviour policy estimated from the log.")
-    guaranteed_gain: float = Field(
+
+
+class CollectMore(_Model):
+    """A (cell, action) pair where more logged data would raise the guaranteed ΔV most."""
+
+    cell: int = Field(description="Row-major cell id.")
+    index: list[int] = Field(description="Bin index per dimension.")
+    action: int = Field(description="Action index.")
+    share: float = Field(description="The pair's share of Var ΔV, in [0, 1].")
+
+
+class ImprovementInfo(_Model):
+    """The improvement ``ΔV = V^π − V^πb`` over today's operation, and what to do about it.
+
+    ΔV is the start-distribution value of the recommended policy minus the operators'
+    (estimated from the log), both from one model, so that their common errors cancel.
+    """
+
+    method: str = Field(
+        description="Improvement method (solve.improvement.method), or 'certain-optimal'."
+    )
+    verdict: Literal["deploy", "not-better", "collect-more-data"] = Field(
         description=(
-            "solved.guaranteed − behaviour.expected: positive means the new policy's guaranteed "
-            "value exceeds what today's operation earns in expectation (the correlation "
-            "between the two estimates is ignored)."
+            "'deploy': the guaranteed ΔV is positive and the held-out data do not contradict "
+            "it; 'not-better': keep today's operation; 'collect-more-data': a gain is expected "
+            "but not guaranteed: log more where collect_more says."
         )
+    )
+    verdict_reason: str = Field(description="Why, in one or two sentences with the figures.")
+    xi: float = Field(description="ξ of this solution.")
+    xi_corrected: float = Field(
+        description="The ξ the guarantee uses after the selection correction (= xi if none)."
+    )
+    corrected: bool = Field(
+        description=(
+            "Whether the guarantee is corrected for choosing the policy on the same data "
+            "(SigmaQ's method); reference methods and certain-optimal policies are not."
+        )
+    )
+    expected: float = Field(description="E[ΔV] (reward units, discounted, from the start).")
+    sigma: float = Field(description="σ(ΔV), first order, operators' estimation error included.")
+    probability: float = Field(description="P(ΔV > 0) = Φ(E/σ) under the normal reading.")
+    guaranteed: float = Field(description="The lower bound E[ΔV] − xi_corrected·σ(ΔV).")
+    validated: Literal["validated", "not-validated", "contradicted"] = Field(
+        description="The model-free check of ΔV on held-out episodes/segments of the log."
+    )
+    validation: str = Field(
+        description="The off-policy estimate of ΔV and its interval on the held-out units."
+    )
+    deferred_cells: int = Field(description="Cells left to the operators.")
+    collect_more: list[CollectMore] = Field(
+        description="Where more data would raise the bound most (with 'collect-more-data')."
     )
 
 
@@ -156,19 +220,20 @@ class ReportWarning(_Model):
     code: str = Field(
         description=(
             "untried-actions, unvisited, clipped, not-converged, model-check, "
-            "no-model-check, diagonal-evaluation, no-gain, start"
+            "no-model-check, diagonal-evaluation, no-gain, contradicted, start"
         )
     )
     message: str = Field(description="What and where, in words.")
 
 
 class Solution(_Model):
-    """The certain-optimal policy for one ξ."""
+    """The recommended policy for one ξ."""
 
     xi: float = Field(description="ξ of this solution.")
     confidence: float = Field(description="Φ(ξ).")
     cells: list[CellPolicy] = Field(description="One entry per cell, in cell-id order.")
     summary: Summary = Field(description="Headline figures.")
+    improvement: ImprovementInfo = Field(description="Improvement over today's operation.")
     convergence: Convergence = Field(description="Solver diagnostics.")
     warnings: list[ReportWarning] = Field(description="Warnings about this solution.")
 
@@ -202,20 +267,22 @@ class CoverageInfo(_Model):
 
 
 class ModelCheckInfo(_Model):
-    """Model check: predicted vs observed value of the behaviour policy (see core.model_check)."""
+    """Model check: the behaviour policy's held-out truncated returns against the model.
 
-    applicable: bool = Field(description="Whether enough suitable episodes existed.")
+    core.validation.check_model: the model's finite-horizon prediction for the same starts
+    and horizons; no allowance, so a reward offset cannot hide a misfit.
+    """
+
+    applicable: bool = Field(description="Whether there were at least two held-out units.")
     passed: bool | None = Field(description="Null when not applicable.")
-    sample: str = Field(description="'held-out' or 'in-sample' episodes.")
-    episodes: int = Field(description="Episodes compared.")
-    skipped_short: int = Field(description="Truncated episodes too short to compare.")
-    observed_mean: float | None = Field(description="Mean observed discounted return.")
-    observed_se: float | None = Field(description="Its standard error.")
-    predicted: float | None = Field(description="Model value of the behaviour policy.")
+    sample: str = Field(description="'held-out' (the units were left out of the fit).")
+    episodes: int = Field(description="Held-out episodes or segments compared.")
+    observed_mean: float | None = Field(description="Mean observed truncated discounted return.")
+    observed_se: float | None = Field(description="Standard error of the mean residual.")
+    predicted: float | None = Field(description="The model's mean prediction.")
     predicted_sigma: float | None = Field(description="Its statistical σ.")
-    tail: float | None = Field(description="Allowance for truncated returns.")
     z: float | None = Field(description="(observed − predicted) / sqrt(σ² + se²).")
-    method: str | None = Field(description="Evaluation of the prediction (null if not run).")
+    z_critical: float = Field(description="The test passes when |z| ≤ this.")
     gamma: float = Field(description="Discount used.")
     description: str = Field(description="The test and its outcome in words.")
 
@@ -223,6 +290,10 @@ class ModelCheckInfo(_Model):
 class Report(_Model):
     """A SigmaQ policy report (the same object over the CLI and the HTTP API)."""
 
+    version: int = Field(
+        default=REPORT_VERSION,
+        description="Report schema version (2: improvement block; 1 had guaranteed_gain).",
+    )
     spec: PipelineSpec = Field(description="The specification as resolved (defaults filled).")
     estimator: str = Field(description="The estimator in words.")
     dims: list[DimInfo] = Field(description="The grid's dimensions, in cell-index order.")
@@ -257,7 +328,8 @@ def policy_table(report: Report) -> str:
     """The policies as CSV text, one row per (ξ, cell).
 
     Columns: ``xi``, ``cell``, per dimension ``<name>.index``, ``<name>.low``,
-    ``<name>.high``, ``visits``, per action ``p[<value>]`` and ``q_u[<value>]``,
+    ``<name>.high``, ``visits``, ``deferred`` (1: left to the operators, whose estimated
+    distribution the ``p`` columns then hold), per action ``p[<value>]`` and ``q_u[<value>]``,
     ``action`` (the suggested action's index, as in the JSON table), ``action_value`` (its
     logged value) and ``action_q_u``.
     """
@@ -266,7 +338,7 @@ def policy_table(report: Report) -> str:
     header = ["xi", "cell"]
     for n in names:
         header += [f"{n}.index", f"{n}.low", f"{n}.high"]
-    header += ["visits", *(f"p[{x}]" for x in labels), *(f"q_u[{x}]" for x in labels)]
+    header += ["visits", "deferred", *(f"p[{x}]" for x in labels), *(f"q_u[{x}]" for x in labels)]
     header += ["action", "action_value", "action_q_u"]
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
@@ -276,7 +348,7 @@ def policy_table(report: Report) -> str:
             row: list[object] = [repr(sol.xi), c.cell]
             for i, (lo, hi) in zip(c.index, c.bounds, strict=True):
                 row += [i, repr(lo), repr(hi)]
-            row += [c.visits, *map(repr, c.probs), *map(repr, c.q_u)]
+            row += [c.visits, int(c.deferred), *map(repr, c.probs), *map(repr, c.q_u)]
             row += [c.action, labels[c.action], repr(c.q_u[c.action])]
             writer.writerow(row)
     return out.getvalue()

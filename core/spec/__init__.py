@@ -40,6 +40,7 @@ from core.spec.grid import (
     UniformBins,
     UniformDim,
 )
+from core.spec.improvement import ImprovementSpec, MethodName, Objective
 from core.spec.log import (
     AlignSpec,
     LogSpec,
@@ -73,10 +74,13 @@ __all__ = [
     "FrequentistSpec",
     "GridMismatch",
     "GridSpec",
+    "ImprovementSpec",
     "LogSpec",
     "MeanRewardsSpec",
+    "MethodName",
     "NormalGammaRewardsSpec",
     "NormalRewardsSpec",
+    "Objective",
     "PipelineSpec",
     "QuantileBins",
     "QuantileDim",

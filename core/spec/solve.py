@@ -14,6 +14,7 @@ from pydantic import (
 
 from core.spec._base import SpecModel
 from core.spec.error_text import shorten
+from core.spec.improvement import ImprovementSpec, Objective
 
 __all__ = ["EpisodesStart", "SolveSpec", "StartSpec", "StatesStart", "UniformStart"]
 
@@ -85,16 +86,32 @@ StartSpec = Annotated[EpisodesStart | UniformStart | StatesStart, Field(discrimi
 
 
 class SolveSpec(SpecModel):
-    """The solve: confidence parameter ξ, discount γ, method, policy kind and stopping rule."""
+    """The solve: what to optimise, confidence ξ, discount γ, method and stopping rule."""
 
     xi: float | list[float] = Field(
         description=(
-            "Confidence parameter ξ of Q − ξσQ (ξ = 0: expectation-optimal, ξ > 0: certain, "
-            "ξ < 0: optimistic); a list is a sweep, one policy per value."
+            "Confidence parameter ξ: the guaranteed improvement E[ΔV] − ξ·σ(ΔV) holds with "
+            "probability Φ(ξ) (objective 'improvement'), or ξ of Q − ξσQ (objective "
+            "'certain-optimal'; ξ = 0: expectation-optimal, ξ < 0: optimistic); a list is a "
+            "sweep, one policy per value."
         ),
         examples=[1.0, [0.0, 1.0, 2.0]],
     )
     gamma: float = Field(gt=0.0, lt=1.0, description="Discount factor, in (0, 1).", examples=[0.99])
+    objective: Objective = Field(
+        default="improvement",
+        description=(
+            "'improvement': a policy better than today's operation (estimated from the log) "
+            "with a guarantee, see 'improvement'; 'certain-optimal': the paper's policy "
+            "maximising Q − ξσQ ('method', 'policy', 'tolerance', 'max_iterations')."
+        ),
+        examples=["improvement"],
+    )
+    improvement: ImprovementSpec = Field(
+        default_factory=ImprovementSpec,
+        description="The improvement method and its parameters (objective 'improvement').",
+        examples=[{"method": "sigmaq"}],
+    )
     method: Literal["full", "diagonal", "diagonal-qm"] = Field(
         default="full",
         description="'full': full-matrix UP; 'diagonal': DUIPI; 'diagonal-qm': DUIPI-QM.",
@@ -145,6 +162,14 @@ class SolveSpec(SpecModel):
             msg = f"must be finite, got {xi!r}"
             raise ValueError(msg)
         return xi
+
+    @model_validator(mode="after")
+    def _check_improvement_xi(self) -> Self:
+        """An improvement guarantee needs ξ ≥ 0 (a negative ξ would guarantee nothing)."""
+        if self.objective == "improvement" and any(x < 0 for x in self.xis):
+            msg = f"xi must be ≥ 0 with objective 'improvement', got {self.xi!r}"
+            raise ValueError(msg)
+        return self
 
     @property
     def xis(self) -> list[float]:

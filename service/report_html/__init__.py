@@ -56,7 +56,7 @@ def _headline(solution: Solution) -> dict[str, Any]:
         "solution": solution,
         "summary": s,
         "improvement": improvement_of(solution),
-        "better": s.guaranteed_gain > 0 and "no-gain" not in codes,
+        "better": "no-gain" not in codes and "contradicted" not in codes,
         "guarantee": s.evaluation == "full",
     }
 

@@ -24,7 +24,7 @@ def improvement_of(solution: Any) -> dict[str, Any] | None:
     Returns:
         The block with the keys ``verdict``, ``verdict_reason``, ``xi``, ``expected``,
         ``sigma``, ``probability``, ``guaranteed``, ``validated``, ``validation`` and
-        ``collect_more`` (a list of ``{cell, action, reduction}``), or None.
+        ``collect_more`` (a list of ``{cell, index, action, share}``), or None.
     """
     block = getattr(solution, "improvement", None)
     if block is None:

@@ -174,18 +174,12 @@ def model_check_plot(check: ModelCheckInfo) -> str | None:
     ]
     fig = _figure(6.4, 2.0)
     ax = fig.add_subplot()
-    if check.tail:
-        # The check allows truncated returns this much on top of the statistical intervals.
-        tail = check.tail
-        ax.barh(0, 2 * tail, left=check.predicted - tail, height=0.35, color=_NO_DATA,
-                label=f"truncation allowance ± {tail:.3g}")  # fmt: skip
-        ax.legend(fontsize="small", loc="lower right")
     for k, (_, mid, half, color) in enumerate(rows):
         ax.errorbar(mid, k, xerr=half, fmt="o", color=color, capsize=6, lw=2)
         ax.annotate(f"{mid:.4g} ± {half:.3g}", (mid, k), xytext=(0, 8), textcoords="offset points",
                     ha="center", fontsize="small")  # fmt: skip
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.set_ylim(-0.6, len(rows) - 0.4)
-    ax.set_xlabel(f"discounted return from the episodes' starts (γ = {check.gamma:g})")
+    ax.set_xlabel(f"truncated discounted return of the held-out units (γ = {check.gamma:g})")
     ax.grid(axis="x", alpha=0.3)
     return _svg(fig, "model-check")

@@ -42,21 +42,16 @@ def _plots(page: Any) -> list[dict[str, float]]:
 
 
 def _expected_headlines(report: Report) -> list[str]:
-    """The headline of each solution, worked out from the report's own figures."""
-    lines = []
-    for s in report.solutions:
-        gain = s.summary.solved.guaranteed - s.summary.behaviour.expected
-        if s.xi < 0:
-            what = "optimistic (ξ < 0), no guarantee"
-        elif s.xi == 0:
-            what = f"{'better' if gain > 0 else 'not better'} than today's operation in expectation"
-            what += " (ξ = 0, no margin)"
-        elif gain > 0:
-            what = "guaranteed better than today's operation"
-        else:
-            what = "not guaranteed better than today's operation"
-        lines.append(f"ξ = {s.xi:.4g} (Φ = {s.confidence:.3g}): {what}")
-    return lines
+    """The headline of each solution, worked out from the report's own verdicts."""
+    words = {
+        "deploy": "Deploy",
+        "not-better": "Not better than today's operation",
+        "collect-more-data": "Collect more data",
+    }
+    return [
+        f"ξ = {s.xi:.4g} (Φ = {s.confidence:.3g}): {words[s.improvement.verdict]}"
+        for s in report.solutions
+    ]
 
 
 def _check_report_page(watched: Watched, report: Report, origin: str, name: str) -> None:

@@ -26,7 +26,13 @@ TABLE1 = {
         "transitions": {"kind": "dirichlet", "alpha": 1.0},
         "rewards": {"kind": "normal", "noise_sd": 1.0, "prior_mean": 0.0, "prior_sd": 1.0},
     },
-    "solve": {"xi": 1.0, "gamma": 0.975, "method": "full", "policy": "stochastic"},
+    "solve": {
+        "xi": 1.0,
+        "gamma": 0.975,
+        "objective": "certain-optimal",
+        "method": "full",
+        "policy": "stochastic",
+    },
 }
 
 
@@ -112,7 +118,7 @@ def _walk_specs(gamma: float = 0.9) -> tuple[LogSpec, GridSpec, EstimatorSpec, S
             "log": {"format": "csv", "state": ["x"], "action": "a", "reward": "r"},
             "grid": {"dims": [{"name": "x", "kind": "discrete"}]},
             "estimator": {"transitions": {"kind": "dirichlet", "alpha": 1.0}},
-            "solve": {"xi": 1.0, "gamma": gamma},
+            "solve": {"xi": 1.0, "gamma": gamma, "objective": "certain-optimal"},
         }
     )
     return spec.log, spec.grid, spec.estimator, spec.solve
@@ -197,10 +203,21 @@ def test_behaviour_figures_equal_a_dense_evaluation_of_the_logged_action_frequen
     assert summary.behaviour.method == summary.solved.method == "full"
     assert summary.behaviour.sigma > 0
     # Under the model, the ξ = 0 policy is at least as good as any other, behaviour included.
+    assert summary.expectation_optimal is not None
     assert summary.expectation_optimal.expected >= summary.behaviour.expected - 1e-9
-    assert summary.guaranteed_gain == pytest.approx(
-        summary.solved.guaranteed - summary.behaviour.expected
-    )
+
+
+def _held_out_means(log: pd.DataFrame, gamma: float, every: int = 5) -> list[float]:
+    """Mean truncated return of every 5th segment, for each offset the split may draw.
+
+    Segments of H = ⌈log 0.01 / log γ⌉ steps (44 at γ = 0.9), numbered in log order.
+    """
+    h = int(np.ceil(np.log(0.01) / np.log(gamma) - 1e-12))
+    per_episode = int(np.ceil((log["step"].max() + 1) / h))
+    unit = log["episode"] * per_episode + log["step"] // h
+    g = (log["reward"] * gamma ** (log["step"] % h)).groupby(unit).sum().to_numpy()
+    ids = np.arange(g.size)
+    return [float(g[(ids + k) % every == 0].mean()) for k in range(every)]
 
 
 def test_model_check_passes_on_a_markov_log() -> None:
@@ -208,19 +225,18 @@ def test_model_check_passes_on_a_markov_log() -> None:
     model = _fit(_walk_log(_markov_step, episodes=200, length=60, seed=1), specs)
     report = solve_model(model, specs[3])
     check = report.model_check
-    # Every episode is checked, so the prediction is the summary's behaviour value.
-    assert check.predicted == report.solution().summary.behaviour.expected
-    assert check.predicted_sigma == report.solution().summary.behaviour.sigma
+    # core.validation's check, on the improvement stage's held-out units: 1 in 5 of the 400
+    # segments (each 60-step episode is cut into 44 + 16 steps at γ = 0.9).
+    assert check.sample == "held-out"
     assert check.applicable
     assert check.passed, check.description
-    assert check.episodes == 200
+    assert check.episodes == 80
     assert check.z is not None
     assert abs(check.z) < 3
-    # Independent: the observed mean return, computed here.
+    # Independent: the observed mean return of one of the five possible held-out sets.
     log = _walk_log(_markov_step, episodes=200, length=60, seed=1)
-    g = (log["reward"] * 0.9 ** log["step"]).groupby(log["episode"]).sum()
-    assert check.observed_mean == pytest.approx(g.mean())
-    assert check.observed_se == pytest.approx(g.std(ddof=1) / np.sqrt(200))
+    assert check.observed_mean is not None
+    assert min(abs(check.observed_mean - m) for m in _held_out_means(log, 0.9)) < 1e-9
 
 
 def test_model_check_fails_when_the_grid_hides_a_state_variable() -> None:
@@ -236,27 +252,28 @@ def test_model_check_fails_when_the_grid_hides_a_state_variable() -> None:
     assert "DISAGREES" in check.description
 
 
-def test_model_check_on_held_out_episodes_uses_only_those() -> None:
+def test_model_check_holds_out_one_unit_in_validation_every() -> None:
     specs = _walk_specs()
-    frame = _walk_log(_markov_step, episodes=200, length=60, seed=3)
-    model = _fit(frame, specs, holdout=0.3, seed=11)
-    report = solve_model(model, specs[3])
-    held = int(model.episodes.held_out.sum())
-    assert 40 < held < 80
+    solve = specs[3].model_copy(
+        update={"improvement": specs[3].improvement.model_copy(update={"validation_every": 4})}
+    )
+    model = _fit(_walk_log(_markov_step, episodes=200, length=60, seed=3), specs)
+    report = solve_model(model, solve)
     assert report.model_check.sample == "held-out"
-    assert report.model_check.episodes == held
-    assert report.coverage.transitions == (200 - held) * 60 - (200 - held) * 0
+    assert report.model_check.episodes == 400 // 4  # segments, as above
     assert report.model_check.passed
 
 
-def test_model_check_skips_episodes_too_short_for_the_discount() -> None:
-    specs = _walk_specs(gamma=0.99)  # 0.99^60 = 0.55: every truncated episode is too short
+def test_model_check_runs_on_truncated_episodes_however_short() -> None:
+    # Changed in issue 11: 0.99^60 = 0.55 made every truncated episode "too short" for the old
+    # infinite-horizon check; the finite-horizon check predicts the 60-step return itself.
+    specs = _walk_specs(gamma=0.99)
     model = _fit(_walk_log(_markov_step, episodes=20, length=60, seed=4), specs)
     report = solve_model(model, specs[3])
-    assert report.model_check.applicable is False
-    assert report.model_check.skipped_short == 20
-    assert report.model_check.passed is None
-    assert any(w.code == "no-model-check" for w in report.warnings)
+    assert report.model_check.applicable is True
+    assert report.model_check.episodes == 4
+    assert report.model_check.passed is not None
+    assert not any(w.code == "no-model-check" for w in report.warnings)
 
 
 def test_a_sweep_gives_one_solution_per_xi_and_the_percentile_curve() -> None:
@@ -380,13 +397,17 @@ def test_chunked_fit_equals_whole_fit() -> None:
     assert solve_model(whole, solve).model_dump() == solve_model(parts, solve).model_dump()
 
 
-def test_no_gain_is_warned_when_the_guarantee_does_not_beat_todays_operation() -> None:
+def test_no_gain_is_warned_whenever_the_verdict_is_not_deploy() -> None:
+    # Changed in issue 11: the warning follows the verdict on ΔV (its bound at ξ), not
+    # "solved.guaranteed − behaviour.expected"; an optimistic ξ < 0 never deploys.
     spec = parse_spec({**TABLE1, "solve": {**TABLE1["solve"], "xi": [1.0, 0.0, -3.0]}})
     model = fit_model(lambda: iter([_table1_frame()]), spec.log, spec.grid, spec.estimator)
     report = solve_model(model, spec.solve)
     flagged = [any(w.code == "no-gain" for w in s.warnings) for s in report.solutions]
-    below = [s.summary.solved.guaranteed <= s.summary.behaviour.expected for s in report.solutions]
-    # ξ = 1 promises less than the operators earn on average; ξ = 0 beats them in expectation;
-    # ξ = −3's optimistic bound lies above it.
-    assert below == [True, False, False]
-    assert flagged == below
+    blocks = [s.improvement for s in report.solutions]
+    assert flagged == [b.verdict != "deploy" for b in blocks]
+    assert blocks[2].verdict != "deploy"
+    for b in blocks:
+        assert b.guaranteed == pytest.approx(b.expected - b.xi * b.sigma)
+        assert b.corrected is False  # certain-optimal: the model's claim, uncorrected
+        assert (b.verdict == "deploy") == (b.xi >= 0 and b.guaranteed > 0)

@@ -90,7 +90,8 @@ def test_policy_table_has_one_row_per_xi_and_cell_with_the_report_values(report:
     assert len(rows) == 2 * 4
     assert list(rows[0]) == [
         "xi", "cell", "y.index", "y.low", "y.high", "x.index", "x.low", "x.high", "visits",
-        "p[close]", "p[open]", "q_u[close]", "q_u[open]", "action", "action_value", "action_q_u",
+        "deferred", "p[close]", "p[open]", "q_u[close]", "q_u[open]", "action", "action_value",
+        "action_q_u",
     ]  # fmt: skip
     for row in rows:
         sol = report.solution(float(row["xi"]))
@@ -98,6 +99,7 @@ def test_policy_table_has_one_row_per_xi_and_cell_with_the_report_values(report:
         assert [float(row["p[close]"]), float(row["p[open]"])] == cell.probs
         assert [float(row["q_u[close]"]), float(row["q_u[open]"])] == cell.q_u
         assert row["action"] == str(cell.action)
+        assert row["deferred"] == str(int(cell.deferred))
         assert row["action_value"] == ["close", "open"][cell.action]
         assert (int(row["x.index"]), float(row["x.low"])) == (cell.index[1], cell.bounds[1][0])
 

@@ -89,7 +89,26 @@ def test_estimator_specs_map_to_the_core_dataclasses():
 def test_a_list_of_xi_is_a_sweep():
     data = boiler()
     data["solve"]["xi"] = [0, 1.5, -2]
+    data["solve"]["objective"] = "certain-optimal"
     assert parse_spec(data).solve.xis == [0.0, 1.5, -2.0]
+
+
+def test_an_improvement_needs_xi_at_least_zero_and_a_registered_method():
+    data = boiler()
+    data["solve"]["xi"] = [0, -1]
+    with pytest.raises(SpecError, match="xi must be ≥ 0 with objective 'improvement'"):
+        parse_spec(data)
+    data["solve"]["xi"] = 1
+    data["solve"]["improvement"] = {"method": "no-such-method"}
+    with pytest.raises(SpecError, match=r"solve\.improvement\.method"):
+        parse_spec(data)
+    data["solve"]["improvement"] = {"method": "pi-b-spibb", "n_wedge": 7}
+    solve = parse_spec(data).solve
+    assert (solve.objective, solve.improvement.method, solve.improvement.n_wedge) == (
+        "improvement",
+        "pi-b-spibb",
+        7.0,
+    )
 
 
 def _set(path: str, value: Any):

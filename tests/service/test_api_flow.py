@@ -67,7 +67,10 @@ def model(client: TestClient, dataset: dict[str, Any]) -> dict[str, Any]:
 
 
 def _solve(client: TestClient, model_id: str, **solve: Any) -> str:
-    body = {"model_id": model_id, "gamma": GAMMA, "xi": 0.0, **solve}
+    # These flows check the paper's certain-optimal solve against value iteration; the
+    # default objective "improvement" has its own tests.
+    body = {"model_id": model_id, "gamma": GAMMA, "xi": 0.0, "objective": "certain-optimal"}
+    body.update(solve)
     response = client.post("/v1/policies", json=body)
     assert response.status_code == 202, response.text
     accepted = response.json()

@@ -296,7 +296,9 @@ def test_a_kill_during_a_solve_fails_the_job_as_interrupted_and_keeps_earlier_re
         slow_dataset = upload(client, synthetic_csv(), SLOW_LOG)
         slow_model = fit(client, slow_dataset["id"], SLOW_GRID, ESTIMATOR)
         files_before = artifacts(data_dir)
-        accepted = post_solve(client, slow_model, xi=1.0, gamma=0.99, method="full")
+        accepted = post_solve(
+            client, slow_model, xi=1.0, gamma=0.99, method="full", objective="certain-optimal"
+        )
 
         def iterating() -> bool:
             job = client.get(f"/v1/jobs/{accepted['job_id']}").json()

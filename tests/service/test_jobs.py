@@ -70,7 +70,10 @@ def _model(client: TestClient) -> str:
 
 def _policy(client: TestClient, model_id: str, **solve: Any) -> dict[str, Any]:
     response = client.post(
-        "/v1/policies", json={"model_id": model_id, "gamma": 0.9, "xi": 1.0, **solve}
+        "/v1/policies",
+        # The certain-optimal solve iterates (progress, iteration, residual are tested here).
+        json={"model_id": model_id, "gamma": 0.9, "xi": 1.0, "objective": "certain-optimal"}
+        | solve,
     )
     assert response.status_code == 202, response.text
     body: dict[str, Any] = response.json()

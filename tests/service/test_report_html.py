@@ -13,7 +13,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from core.pipeline import run
-from core.report import Report, Solution
+from core.report import CollectMore, Report, Solution
 from core.spec import load_spec, parse_spec
 from service.cli import main
 from service.report_html import render_report
@@ -116,58 +116,39 @@ def test_every_plot_is_an_inline_svg_with_drawn_paths(
             assert svg.get("path", 0) >= 5, svg
 
 
-def test_without_an_improvement_block_the_headline_compares_the_guaranteed_value_with_today(
-    table1: Report,
-) -> None:
-    words = _Page(render_report(table1)).words
-    for s in table1.solutions:
-        gain = s.summary.solved.guaranteed - s.summary.behaviour.expected
-        if s.xi < 0:
-            expected = "optimistic (ξ < 0), no guarantee"
-        elif s.xi == 0:
-            better = "better" if gain > 0 else "not better"
-            expected = f"{better} than today's operation in expectation (ξ = 0, no margin)"
-        elif gain > 0:
-            expected = "guaranteed better than today's operation"
-        else:
-            expected = "not guaranteed better than today's operation"
-        assert f"ξ = {s.xi:.4g} (Φ = {s.confidence:.3g}): {expected}" in words
-        assert f"a guaranteed gain of {gain:+.4g}" in words
-
-
-class _WithImprovement(Solution):
-    improvement: dict[str, Any]
-
-
-IMPROVEMENT = {
-    "verdict": "collect-more-data",
-    "verdict_reason": "P(ΔV > 0) is 0.81, below the 0.95 asked for",
-    "xi": 1.0,
-    "expected": 0.25,
-    "sigma": 0.5,
-    "probability": 0.8123,
-    "guaranteed": -0.25,
-    "validated": "not-validated",
-    "validation": "2 held-out episodes are too few for an off-policy estimate",
-    "collect_more": [{"cell": 17, "action": "open", "reduction": 0.125}],
-}
-
-
-def test_an_improvement_block_becomes_the_verdict(table1: Report) -> None:
-    first = table1.solutions[0]
-    solution = _WithImprovement(**first.model_dump(), improvement=IMPROVEMENT)
-    report = table1.model_copy(update={"solutions": [solution, *table1.solutions[1:]]})
-    page = _Page(render_report(report))
+def test_the_improvement_block_becomes_the_verdict(table1: Report) -> None:
+    # Changed in issue 11: every solution has the block, so the page always reads it.
+    page = _Page(render_report(table1))
     words = page.words
-    assert "ξ = 1 (Φ = 0.841): Collect more data" in words
-    assert IMPROVEMENT["verdict_reason"] in words
-    for row in ("expected E[ΔV] +0.25", "uncertainty σ(ΔV) 0.5", "P(ΔV > 0) 0.812"):
-        assert row in words
-    assert "E[ΔV] − ξσ(ΔV) -0.25" in words
-    assert "Held-out check: not-validated." in words
-    assert "17 open 0.125" in words
+    for s in table1.solutions:
+        imp = s.improvement
+        word = {
+            "deploy": "Deploy",
+            "not-better": "Not better than today's operation",
+            "collect-more-data": "Collect more data",
+        }[imp.verdict]
+        assert f"ξ = {s.xi:.4g} (Φ = {s.confidence:.3g}): {word}" in words
+        assert re.sub(r"\s+", " ", imp.verdict_reason) in words
+        assert f"expected E[ΔV] {imp.expected:+.4g}" in words
+        assert f"E[ΔV] − ξσ(ΔV) {imp.guaranteed:+.4g}" in words
+        assert f"Held-out check: {imp.validated}." in words
     verdicts = [a["data-verdict"] for t, a in page.tags if "data-verdict" in a]
-    assert verdicts == ["collect-more-data", "expected-better", "optimistic"]
+    assert verdicts == [s.improvement.verdict for s in table1.solutions]
+
+
+def test_collect_more_lists_the_pairs_with_their_share(table1: Report) -> None:
+    first = table1.solutions[0]
+    block = first.improvement.model_copy(
+        update={
+            "verdict": "collect-more-data",
+            "collect_more": [CollectMore(cell=1, index=[1], action=0, share=0.125)],
+        }
+    )
+    solution = first.model_copy(update={"improvement": block})
+    report = table1.model_copy(update={"solutions": [solution, *table1.solutions[1:]]})
+    words = _Page(render_report(report)).words
+    assert "Where more data would help most" in words
+    assert "1 0 0.125" in words
 
 
 @pytest.mark.parametrize(
@@ -179,11 +160,13 @@ def test_an_improvement_block_becomes_the_verdict(table1: Report) -> None:
     ],
 )
 def test_the_improvement_block_is_read_from_an_attribute_extras_or_a_mapping(holder: Any) -> None:
-    assert improvement_of(holder(IMPROVEMENT)) == IMPROVEMENT
+    block = {"verdict": "deploy", "collect_more": []}
+    assert improvement_of(holder(block)) == block
 
 
-def test_a_solution_without_improvement_has_none(table1: Report) -> None:
-    assert improvement_of(table1.solutions[0]) is None
+def test_a_reports_solution_gives_its_block(table1: Report) -> None:
+    block = improvement_of(table1.solutions[0])
+    assert block == table1.solutions[0].improvement.model_dump(mode="json")
 
 
 def test_every_warning_appears_with_its_remedy(boiler: Report, boiler_html: str) -> None:
@@ -327,7 +310,8 @@ def test_the_api_serves_the_page_of_a_solved_policy(client: TestClient) -> None:
     report = Report.model_validate_json(client.get(f"/v1/policies/{accepted['id']}").content)
     expected = render_report(report, source=f"policy {accepted['id']}")
     assert _unstamped(response.text) == _unstamped(expected)
-    assert len(_Page(response.text).svgs) == 5
+    # Two policy maps, coverage, actions, curve, and the model check (held-out: always run).
+    assert len(_Page(response.text).svgs) == 6
 
 
 def _unstamped(html: str) -> str:
