@@ -7,7 +7,6 @@ that many ``act`` queries never walk the report's cells again.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,7 +15,34 @@ from core.errors import SpecError
 from core.grid import Grid
 from core.report import Report
 
-__all__ = ["PolicyLookup", "act"]
+__all__ = ["PolicyLookup", "Suggestion", "act"]
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """What the policy suggests in one looked-up state.
+
+    Attributes:
+        cell: The state's grid cell (row-major id).
+        index: Its bin index per dimension, length ``d``.
+        clipped: Whether a value lay outside the grid (clipped to the border).
+        probs: π(a|cell) per action, length ``A``.
+        action: The suggested action index: highest π, lowest index on ties.
+        action_value: The suggested action's logged code (or bin centre).
+        q: Q(cell, a) per action, length ``A``.
+        sigma_q: σQ(cell, a) per action, length ``A``.
+        q_u: Q − ξσQ per action, length ``A``.
+    """
+
+    cell: int
+    index: tuple[int, ...]
+    clipped: bool
+    probs: list[float]
+    action: int
+    action_value: float
+    q: list[float]
+    sigma_q: list[float]
+    q_u: list[float]
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,8 +93,8 @@ class PolicyLookup:
             action_values=[a.value for a in report.actions],
         )
 
-    def lookup(self, states: ArrayLike) -> list[dict[str, Any]]:
-        """Look states up: see :func:`act` for the fields of each result.
+    def lookup(self, states: ArrayLike) -> list[Suggestion]:
+        """Look states up: one :class:`Suggestion` per state, in order.
 
         Raises:
             SpecError: Bad states (shape or values the grid rejects).
@@ -78,24 +104,24 @@ class PolicyLookup:
             x = x.reshape(1, -1)
         cells, clipped = self.grid.locate(x)
         return [
-            {
-                "cell": int(c),
-                "index": list(self.grid.cell_index(int(c))),
-                "clipped": bool(clipped[i]),
-                "probs": self.probs[c].tolist(),
-                "action": int(self.best[c]),
-                "action_value": self.action_values[int(self.best[c])],
-                "q": self.q[c].tolist(),
-                "sigma_q": self.sigma_q[c].tolist(),
-                "q_u": self.q_u[c].tolist(),
-            }
+            Suggestion(
+                cell=int(c),
+                index=tuple(self.grid.cell_index(int(c))),
+                clipped=bool(clipped[i]),
+                probs=self.probs[c].tolist(),
+                action=int(self.best[c]),
+                action_value=self.action_values[int(self.best[c])],
+                q=self.q[c].tolist(),
+                sigma_q=self.sigma_q[c].tolist(),
+                q_u=self.q_u[c].tolist(),
+            )
             for i, c in enumerate(cells.tolist())
         ]
 
 
 def act(
     report: Report, grid: Grid, states: ArrayLike, *, xi: float | None = None
-) -> list[dict[str, Any]]:
+) -> list[Suggestion]:
     """Look states up in a report's policy.
 
     Args:
@@ -106,9 +132,7 @@ def act(
         xi: Which solution of the report (required when it holds several).
 
     Returns:
-        Per state: ``cell`` (id), ``index`` (bins), ``clipped``, ``probs``, ``action``
-        (suggested index: highest π, lowest index on ties), ``action_value`` (its logged
-        code), ``q``, ``sigma_q``, ``q_u`` (lists per action).
+        One :class:`Suggestion` per state, in order.
 
     Raises:
         SpecError: Bad states, or ``xi`` not in the report.

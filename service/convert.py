@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.schemas import (
     DatasetPublic,
     DatasetSummary,
@@ -40,13 +41,14 @@ def job_public(row: JobRow) -> JobPublic:
 
 def dataset_public(row: ResourceRow) -> DatasetPublic:
     """The API view of a dataset row."""
+    request = DatasetRequest.read(row.request)
     return DatasetPublic(
         id=row.id,
         created_at=row.created_at,
         status=row.status,
         job_id=row.job_id,
-        size_bytes=row.request["size_bytes"],
-        spec=row.request["spec"],
+        size_bytes=request.size_bytes,
+        spec=request.spec,
         summary=None if row.summary is None else DatasetSummary.model_validate(row.summary),
         error=_problem(row.error),
     )
@@ -54,14 +56,15 @@ def dataset_public(row: ResourceRow) -> DatasetPublic:
 
 def model_public(row: ResourceRow) -> ModelPublic:
     """The API view of a model row."""
+    request = ModelRequest.read(row.request)
     return ModelPublic(
         id=row.id,
         created_at=row.created_at,
         status=row.status,
         job_id=row.job_id,
-        dataset_id=row.request["dataset_id"],
-        grid=row.request["grid"],
-        estimator=row.request["estimator"],
+        dataset_id=request.dataset_id,
+        grid=request.grid,
+        estimator=request.estimator,
         summary=None if row.summary is None else ModelSummary.model_validate(row.summary),
         error=_problem(row.error),
     )
@@ -69,12 +72,13 @@ def model_public(row: ResourceRow) -> ModelPublic:
 
 def policy_public(row: ResourceRow) -> PolicyPublic:
     """The API view of a policy row."""
+    request = PolicyRequest.read(row.request)
     return PolicyPublic(
         id=row.id,
         created_at=row.created_at,
         status=row.status,
         job_id=row.job_id,
-        model_id=row.request["model_id"],
-        solve=row.request["solve"],
+        model_id=request.model_id,
+        solve=request.solve,
         error=_problem(row.error),
     )

@@ -11,6 +11,7 @@ from core.grid import check_cell_count
 from core.spec import GridMismatch, GridSpec, LogSpec
 from service import catalog
 from service.artifacts import resource_dir
+from service.documents import DatasetRequest, ModelRequest
 from service.executor import JobExecutor
 from service.job_context import WorkerContext
 from service.schemas import ModelCreate
@@ -54,16 +55,16 @@ async def accept_model(
     dataset = catalog.require_ready(
         store, "dataset", body.dataset_id, purpose="to fit a model on it"
     )
-    log = LogSpec.model_validate(dataset.request["spec"])
+    log = DatasetRequest.read(dataset.request).spec
     check_grid(body.grid, log, settings.max_cells)
     rows = int((dataset.summary or {}).get("rows", 0))
-    document = {
-        "dataset_id": dataset.id,
-        "grid": body.grid.model_dump(mode="json"),
-        "estimator": body.estimator.model_dump(mode="json"),
-        "log": dataset.request["spec"],
-        "dataset_rows": rows,
-    }
+    document = ModelRequest(
+        dataset_id=dataset.id,
+        grid=body.grid,
+        estimator=body.estimator,
+        log=log,
+        dataset_rows=rows,
+    )
     model_id = new_id("model")
     if rows > settings.inline_rows:
         return catalog.create_with_job(
@@ -73,12 +74,17 @@ async def accept_model(
             model_id,
             job_kind="fit",
             parent_id=dataset.id,
-            request=document,
+            request=document.stored(),
         )
     try:
         summary = await run_in_threadpool(fit_dataset_model, context, model_id, document, None)
         return catalog.create_ready(
-            store, "model", model_id, parent_id=dataset.id, request=document, summary=summary
+            store,
+            "model",
+            model_id,
+            parent_id=dataset.id,
+            request=document.stored(),
+            summary=summary,
         )
     except BaseException:
         shutil.rmtree(resource_dir(settings.data_dir, "model", model_id), ignore_errors=True)

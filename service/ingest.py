@@ -14,6 +14,7 @@ from core.spec import LogSpec, format_validation_error
 from service import catalog
 from service.artifacts import SOURCE, resource_dir
 from service.atomic import atomic_path
+from service.documents import DatasetRequest
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
 from service.job_context import WorkerContext
@@ -70,14 +71,16 @@ async def accept_dataset(
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             spec = _log_spec(upload)
-        document = {
-            "spec": spec.model_dump(mode="json"),
-            "size_bytes": upload.size,
-        }
+        document = DatasetRequest(spec=spec, size_bytes=upload.size)
         if upload.size <= settings.inline_bytes:
             summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
             return catalog.create_ready(
-                store, "dataset", dataset_id, parent_id=None, request=document, summary=summary
+                store,
+                "dataset",
+                dataset_id,
+                parent_id=None,
+                request=document.stored(),
+                summary=summary,
             )
     except BaseException:
         shutil.rmtree(directory, ignore_errors=True)
@@ -89,5 +92,5 @@ async def accept_dataset(
         dataset_id,
         job_kind="ingest",
         parent_id=None,
-        request=document,
+        request=document.stored(),
     )

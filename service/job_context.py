@@ -9,12 +9,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from service.errors import problem
 from service.store import Store
 
-__all__ = ["JobCancelled", "ProgressReporter", "WorkerContext", "cancelled"]
+__all__ = ["JobCancelled", "Progress", "ProgressReporter", "WorkerContext", "cancelled"]
 
 
 def cancelled(job_id: str) -> dict[str, Any]:
@@ -26,6 +26,15 @@ def cancelled(job_id: str) -> dict[str, Any]:
         "the job was cancelled before it finished; resubmit the request to run it again",
         instance=f"/v1/jobs/{job_id}",
     )
+
+
+class Progress(Protocol):
+    """What a task reports its progress to (:class:`ProgressReporter` in a worker)."""
+
+    def __call__(
+        self, fraction: float, iteration: int | None = None, residual: float | None = None
+    ) -> None:
+        """Record progress ``fraction`` in [0, 1]; ``iteration`` and ``residual`` of a solve."""
 
 
 class JobCancelled(Exception):

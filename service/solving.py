@@ -9,8 +9,10 @@ from core.errors import SpecError
 from core.grid import Grid
 from core.pipeline import PolicyLookup
 from core.report import Report, policy_table
-from core.spec import LogSpec, StatesStart
+from core.serving import Suggestion
+from core.spec import StatesStart
 from service import catalog
+from service.documents import ModelRequest, PolicyRequest
 from service.errors import Conflict
 from service.executor import JobExecutor
 from service.schemas import (
@@ -39,7 +41,7 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
     model = catalog.require_ready(store, "model", body.model_id, purpose="to solve it")
     solve = body.solve_spec()
     start = solve.start
-    log = LogSpec.model_validate(model.request["log"])
+    log = ModelRequest.read(model.request).log
     if isinstance(start, StatesStart):
         problem = start.width_problem(log.state, location="start")
         if problem is not None:
@@ -51,7 +53,7 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
         new_id("policy"),
         job_kind="solve",
         parent_id=model.id,
-        request={"model_id": model.id, "solve": solve.model_dump(mode="json")},
+        request=PolicyRequest(model_id=model.id, solve=solve).stored(),
     )
 
 
@@ -128,7 +130,8 @@ def policy_csv(store: Store, data_dir: Path, policy_id: str) -> str:
 def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:
     """What the policy suggests for each state of the request."""
     row = _ready(store, policy_id)
-    lookup = _lookup(data_dir, policy_id, row.request["model_id"], body.xi)
+    model_id = PolicyRequest.read(row.request).model_id
+    lookup = _lookup(data_dir, policy_id, model_id, body.xi)
     grid = lookup.grid
     vectors = body.vectors()
     widths = sorted({len(v) for v in vectors})
@@ -138,6 +141,21 @@ def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActReques
             f"{grid.names!r}), got lengths {widths!r}"
         )
         raise SpecError(msg, expected=len(grid.dims), found=widths)
-    results = lookup.lookup(vectors)
-    data = [ActResult(state=v, **r) for v, r in zip(vectors, results, strict=True)]
+    suggestions = lookup.lookup(vectors)
+    data = [_act_result(v, s) for v, s in zip(vectors, suggestions, strict=True)]
     return ActionsPublic(data=data, count=len(data))
+
+
+def _act_result(state: list[float], s: Suggestion) -> ActResult:
+    return ActResult(
+        state=state,
+        cell=s.cell,
+        index=list(s.index),
+        clipped=s.clipped,
+        probs=s.probs,
+        action=s.action,
+        action_value=s.action_value,
+        q=s.q,
+        sigma_q=s.sigma_q,
+        q_u=s.q_u,
+    )

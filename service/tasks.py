@@ -24,11 +24,12 @@ from core.grid import Grid
 from core.logs import LogStats, read_log
 from core.pipeline import FittedModel, fit_model, solve_model
 from core.report import Report
-from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
+from core.spec import LogSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
+from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import NotFound
-from service.job_context import ProgressReporter, WorkerContext
+from service.job_context import Progress, ProgressReporter, WorkerContext
 from service.resources import TARGET_KIND
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
 from service.store import Store
@@ -43,8 +44,6 @@ __all__ = [
     "run_task",
     "solve_policy",
 ]
-
-Progress = Callable[..., None] | None
 
 
 def _parquet_source(path: Path, chunk_rows: int) -> Callable[[], Iterator[pd.DataFrame]]:
@@ -67,7 +66,7 @@ _UPLOAD = "the uploaded log"
 
 
 def ingest_dataset(
-    context: WorkerContext, dataset_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, dataset_id: str, request: DatasetRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Parse a dataset's uploaded log into its canonical Parquet table.
 
@@ -78,7 +77,7 @@ def ingest_dataset(
         The :class:`~service.schemas.DatasetSummary` as a JSON object.
     """
     directory = resource_dir(context.data_dir, "dataset", dataset_id)
-    spec = LogSpec.model_validate(request["spec"])
+    spec = request.spec
     stats = LogStats()
     source = directory / SOURCE
     with atomic_path(directory / TABLE) as tmp:
@@ -122,7 +121,7 @@ def _dataset_summary(stats: LogStats, spec: LogSpec) -> dict[str, Any]:
 
 
 def fit_dataset_model(
-    context: WorkerContext, model_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, model_id: str, request: ModelRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Fit a model on its dataset's canonical table and store it as npz + JSON.
 
@@ -132,8 +131,8 @@ def fit_dataset_model(
     Returns:
         The :class:`~service.schemas.ModelSummary` as a JSON object.
     """
-    parquet = resource_dir(context.data_dir, "dataset", request["dataset_id"]) / TABLE
-    total = max(int(request["dataset_rows"]), 1)
+    parquet = resource_dir(context.data_dir, "dataset", request.dataset_id) / TABLE
+    total = max(request.dataset_rows, 1)
 
     def on_rows(stage: str, rows: int) -> None:
         if progress is not None:
@@ -141,9 +140,9 @@ def fit_dataset_model(
 
     model = fit_model(
         _parquet_source(parquet, context.chunk_rows),
-        LogSpec.model_validate(request["log"]),
-        GridSpec.model_validate(request["grid"]),
-        EstimatorSpec.model_validate(request["estimator"]),
+        request.log,
+        request.grid,
+        request.estimator,
         progress=on_rows,
         max_cells=context.max_cells,
     )
@@ -210,15 +209,15 @@ def load_model(data_dir: Path, model_id: str) -> FittedModel:
 
 
 def solve_policy(
-    context: WorkerContext, policy_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, policy_id: str, request: PolicyRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Solve a stored model and store the report as JSON.
 
     Returns:
         A small summary for the row: ξ values, whether every solve converged.
     """
-    model = load_model(context.data_dir, request["model_id"])
-    report = solve_model(model, SolveSpec.model_validate(request["solve"]), progress=progress)
+    model = load_model(context.data_dir, request.model_id)
+    report = solve_model(model, request.solve, progress=progress)
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / REPORT, report.model_dump(mode="json"))
@@ -238,13 +237,10 @@ def load_report(data_dir: Path, policy_id: str) -> Report:
     return Report.model_validate_json(load_report_bytes(data_dir, policy_id))
 
 
-_TASKS = {"ingest": ingest_dataset, "fit": fit_dataset_model, "solve": solve_policy}
-
-
 def run_task(
     context: WorkerContext, kind: str, target_id: str, reporter: ProgressReporter
 ) -> dict[str, Any]:
-    """Run the task of a job: look the target's request up and dispatch on ``kind``.
+    """Run the task of a job: read the target's request document and dispatch on ``kind``.
 
     Raises:
         NotFound: The target resource no longer exists (deleted while queued).
@@ -253,4 +249,8 @@ def run_task(
     if row is None:
         msg = f"{TARGET_KIND[kind]} {target_id!r} was deleted before its job ran"
         raise NotFound(msg)
-    return _TASKS[kind](context, target_id, row.request, reporter)
+    if kind == "ingest":
+        return ingest_dataset(context, target_id, DatasetRequest.read(row.request), reporter)
+    if kind == "fit":
+        return fit_dataset_model(context, target_id, ModelRequest.read(row.request), reporter)
+    return solve_policy(context, target_id, PolicyRequest.read(row.request), reporter)

@@ -324,11 +324,11 @@ def test_act_looks_states_up_in_the_policy() -> None:
     report = solve_model(model, spec.solve)
     out = act(report, model.grid, [[2.0], [1.0], [2.0]])
     sol = report.solution()
-    assert [o["cell"] for o in out] == [1, 0, 1]
-    assert out[0]["probs"] == sol.cells[1].probs
-    assert out[1]["q_u"] == sol.cells[0].q_u
+    assert [o.cell for o in out] == [1, 0, 1]
+    assert out[0].probs == sol.cells[1].probs
+    assert out[1].q_u == sol.cells[0].q_u
     # π(1,·) ≈ (0.61, 0.39): the suggested action is a1, logged as 1.
-    assert (out[1]["action"], out[1]["action_value"]) == (0, 1.0)
+    assert (out[1].action, out[1].action_value) == (0, 1.0)
     msg = "dimension 's' has the discrete values [1, 2], found 3.0"
     with pytest.raises(SpecError, match=f"^{re.escape(msg)}$"):
         act(report, model.grid, [[3.0]])

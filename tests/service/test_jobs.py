@@ -244,14 +244,14 @@ def test_artifacts_of_a_policy_deleted_while_it_was_solved_are_removed(
 
     client, executor = held
     accepted = _policy(client, _model(client))
-    solve = tasks._TASKS["solve"]
+    solve = tasks.solve_policy
 
     def solve_then_delete(*args: Any) -> dict[str, Any]:
         summary = solve(*args)
         executor.store.delete([accepted["id"]])
         return summary
 
-    monkeypatch.setitem(tasks._TASKS, "solve", solve_then_delete)
+    monkeypatch.setattr(tasks, "solve_policy", solve_then_delete)
     executor.release()
     assert client.get(f"/v1/jobs/{accepted['job_id']}").json()["status"] == "succeeded"
     assert not (executor.context.data_dir / "policies" / accepted["id"]).exists()
