@@ -24,6 +24,7 @@ from core.grid import Grid
 from core.logs import LogStats, read_log
 from core.pipeline import FittedModel, fit_model, solve_model
 from core.report import Report
+from core.report.assemble import coverage_warnings
 from core.spec import LogSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
@@ -157,15 +158,6 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
     grid, cov, t = model.grid, model.coverage, model.tally
     visited_pairs = cov.pair_visits[cov.pair_visits > 0]
     cell_visits = cov.cell_visits[cov.visited]
-    warnings = []
-    unvisited = grid.n_cells - cov.n_visited
-    if unvisited:
-        warnings.append(f"{unvisited} of {grid.n_cells} cells have no data")
-    untried = int(cov.untried.sum())
-    if untried:
-        warnings.append(f"{untried} (cell, action) pairs were never tried in visited cells")
-    if t.clipped_rows:
-        warnings.append(f"{t.clipped_rows} row(s) had state values outside the grid (clipped)")
     coverage = Coverage(
         cells=grid.n_cells,
         visited_cells=cov.n_visited,
@@ -174,7 +166,7 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
         per_visited_cell_min=int(cell_visits.min()) if cell_visits.size else 0,
         per_visited_cell_median=float(np.median(cell_visits)) if cell_visits.size else 0.0,
         per_visited_pair_min=int(visited_pairs.min()) if visited_pairs.size else 0,
-        pairs_untried=untried,
+        pairs_untried=int(cov.untried.sum()),
         unvisited_neighbours=int(cov.unvisited_neighbours.size),
         clipped={d.name: int(n) for d, n in zip(grid.dims, t.clipped, strict=True)},
         clipped_rows=t.clipped_rows,
@@ -186,7 +178,7 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
         edges={d.name: d.points.tolist() for d in grid.dims},
         action_values=grid.action.centres().tolist(),
         coverage=coverage,
-        warnings=warnings,
+        warnings=[w.message for w in coverage_warnings(model)],
     )
     return summary.model_dump(mode="json")
 

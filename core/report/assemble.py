@@ -34,7 +34,7 @@ from core.spec import PipelineSpec, SolveSpec
 if TYPE_CHECKING:
     from core.fitted import FittedModel
 
-__all__ = ["assemble_report"]
+__all__ = ["assemble_report", "coverage_warnings"]
 
 _EXAMPLES = 5
 """How many example cells a warning names."""
@@ -278,9 +278,11 @@ def _check_info(check: ModelCheck, gamma: float) -> ModelCheckInfo:
     )
 
 
-def _data_warnings(
-    model: FittedModel, check: ModelCheck, method: Literal["full", "diagonal"]
-) -> list[ReportWarning]:
+def coverage_warnings(model: FittedModel) -> list[ReportWarning]:
+    """What the fitted model's data leave out: unvisited cells, untried pairs, clipped values.
+
+    The report carries these, and the service's model summary shows the same messages.
+    """
     t, cov = model.tally, model.coverage
     out = []
     unvisited = model.grid.n_cells - cov.n_visited
@@ -310,6 +312,13 @@ def _data_warnings(
                 ),
             )
         )
+    return out
+
+
+def _data_warnings(
+    model: FittedModel, check: ModelCheck, method: Literal["full", "diagonal"]
+) -> list[ReportWarning]:
+    out = coverage_warnings(model)
     if not check.applicable:
         out.append(ReportWarning(code="no-model-check", message="model check " + check.description))
     elif not check.passed:
