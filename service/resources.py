@@ -1,5 +1,8 @@
 """The resource kinds, in one table: id prefix, collection name and the job that makes each.
 
+The literals of kinds and statuses are defined here too, and the store and the API schemas
+both use them.
+
 Every module that needs to know something per kind (ids in the store, artifact directories,
 URLs in messages, which job produces which resource) reads it from :data:`KINDS`, so a new
 kind of resource is one entry here (plus its routes and schemas).
@@ -10,10 +13,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-__all__ = ["JOB_PREFIX", "KINDS", "TARGET_KIND", "JobKind", "Kind", "ResourceKind"]
+__all__ = [
+    "JOB_PREFIX",
+    "KINDS",
+    "TARGET_KIND",
+    "JobKind",
+    "JobStatus",
+    "Kind",
+    "ResourceKind",
+    "ResourceStatus",
+]
 
 Kind = Literal["dataset", "model", "policy"]
 JobKind = Literal["ingest", "fit", "solve"]
+ResourceStatus = Literal["processing", "ready", "failed"]
+JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 
 @dataclass(frozen=True)

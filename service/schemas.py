@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.report import CellPolicy
 from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
+from service.resources import JobKind, JobStatus, ResourceStatus
 
 __all__ = [
     "ActRequest",
@@ -43,8 +44,6 @@ __all__ = [
     "TimeRange",
     "problem_response",
 ]
-
-ResourceStatus = Literal["processing", "ready", "failed"]
 
 _STATUS = Field(
     description=(
@@ -117,16 +116,12 @@ class JobPublic(_Schema):
     """A job: ingest of a large upload, a model fit, or a solve."""
 
     id: str = Field(description="Job id.", examples=["jb_5e0c1d2f3a4b5c6d"])
-    kind: Literal["ingest", "fit", "solve"] = Field(
-        description="What the job does.", examples=["solve"]
-    )
+    kind: JobKind = Field(description="What the job does.", examples=["solve"])
     target_id: str = Field(
         description="The dataset, model or policy the job produces.",
         examples=["po_9a8b7c6d5e4f3a2b"],
     )
-    status: Literal["queued", "running", "succeeded", "failed", "cancelled"] = Field(
-        description="Where the job is.", examples=["running"]
-    )
+    status: JobStatus = Field(description="Where the job is.", examples=["running"])
     progress: float = Field(ge=0.0, le=1.0, description="Fraction done.", examples=[0.4])
     iteration: int | None = Field(
         default=None, description="Solver iteration (solves only).", examples=[120]

@@ -25,7 +25,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
-from service.resources import JOB_PREFIX, KINDS, JobKind, Kind
+from service.resources import JOB_PREFIX, KINDS, JobKind, JobStatus, Kind, ResourceStatus
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -43,8 +43,6 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 
-ResourceStatus = Literal["processing", "ready", "failed"]
-JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
 _SCHEMA = """
