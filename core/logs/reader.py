@@ -1,8 +1,9 @@
 """Public entry points: read a log into canonical chunks, inspect it, preview it.
 
-:class:`LogReader` is a context manager around one source (CSV or MCAP) that yields canonical
-chunks (exactly the columns and dtypes of :mod:`core.table`); :func:`read_log` is the same as a
-generator, which closes the file when it is exhausted, fails, or is closed early.
+:class:`LogReader` is a context manager around one source, picked by the spec's format from
+:data:`core.logs.sources.LOG_SOURCES`, that yields canonical chunks (exactly the columns and
+dtypes of :mod:`core.table`); :func:`read_log` is the same as a generator, which closes the
+file when it is exhausted, fails, or is closed early.
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ from core import table
 from core.errors import LogReadError
 from core.logs._assemble import Assembler
 from core.logs._convert import convert_batch
-from core.logs._csv import CsvSource
-from core.logs._mcap import McapSource
+from core.logs.sources import LOG_SOURCES, LogSource
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 
@@ -56,11 +56,7 @@ class LogReader:
         self.stats.path = str(path)
         self.stats.format = spec.format
         self._spec = spec
-        self._source: CsvSource | McapSource
-        if spec.format == "csv":
-            self._source = CsvSource(Path(path), spec, chunk_rows, self.stats)
-        else:
-            self._source = McapSource(Path(path), spec, chunk_rows, self.stats)
+        self._source: LogSource = LOG_SOURCES[spec.format](Path(path), spec, chunk_rows, self.stats)
         self._used = False
 
     def __enter__(self) -> LogReader:
