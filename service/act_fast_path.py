@@ -31,9 +31,9 @@ class ActFastPath:
     """ASGI middleware that answers successful ``act`` requests itself.
 
     Plant tooling calls act in a tight loop, and FastAPI's routing through included routers,
-    its dependency resolution and its request wrappers cost more than the lookup itself:
-    measured in process (ASGI calls, no HTTP), an act call takes ~255 µs through the route
-    and ~100 µs through this entrance. It runs the route's steps with the same functions:
+    its dependency resolution and its request wrappers cost more than the lookup itself
+    (figures: bench/README.md, "Service benchmarks"). It runs the route's steps with the
+    same functions:
     the route's path pattern and parameter convertor, :func:`authenticate` (what the
     route's ``require_api_key`` dependency runs), ``json.loads`` and :class:`ActRequest`
     validation in Python mode (what FastAPI does with a JSON body),

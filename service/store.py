@@ -236,8 +236,9 @@ class Store:
     def _reader(self) -> sqlite3.Connection:
         """This thread's read connection, opened on first use with the same PRAGMAs.
 
-        Opening a connection and setting its PRAGMAs costs ~170 µs, a one-row read on an open
-        one ~2 µs, and healthz and act each read a row. Correctness holds because the
+        Opening a connection costs far more than a one-row read on an open one, and healthz
+        and act each read a row (figures: bench/README.md, "Service benchmarks"). Correctness
+        holds because the
         connection is in autocommit mode and every read runs its statements to completion
         (:meth:`_read`), so it never holds a transaction between calls: in WAL mode each read
         is a new read transaction and sees every write committed before it, by any

@@ -31,8 +31,7 @@ class SparseRankOne:
     The sparse part is held as canonical CSR arrays (column indices sorted and unique within
     each row); the scipy array :attr:`sparse` is built from them on first use. Deterministic
     solves of small models never need it, and building the four operators' scipy arrays
-    had been a third of a fit in the online RiverSwim loop (bench/README.md, "Solver
-    tuning").
+    is a large part of a small fit (bench/README.md, "Solver tuning").
 
     Attributes:
         data: Shape ``(nnz,)``; stored entries of the sparse part.

@@ -160,9 +160,8 @@ class _PolicySystem:
         ``A = I − γ M`` with M substochastic is an M-matrix with condition number at most
         ``(1 + γ)/(1 − γ)``; BiCGSTAB needs a few dozen products where the fixed-point
         iteration ``x ← b + γ M x`` needs ``log(rtol)/log(γ)`` (~600 at γ = 0.95, rtol
-        1e-13): measured on 10⁵ cells of bench/adjoint.py, 1.1 s against 5.2 s CPU, the same
-        solution to 3e-12 (values up to 6.3). ``_ITERATION_RTOL`` = 1e-11 of the residual
-        keeps σ exact to the printed digits there and the whole guarantee within 2× DUIPI.
+        1e-13), for the same solution. ``_ITERATION_RTOL`` = 1e-11 of the residual keeps σ
+        exact to the printed digits (figures: bench/README.md, "Solver tuning").
         """
         m = self.sparse.T if transpose else self.sparse
         left, right = (self.c, self.u) if transpose else (self.u, self.c)

@@ -135,7 +135,7 @@ class CsvSource(FileSource):
             decimal_point=spec.decimal,
         )
         # pyarrow reads its own handle: through a Python file object every block read would
-        # hold the GIL (measured: about 3x slower on a 10^7-row file).
+        # hold the GIL (figure: bench/README.md, "Ingest").
         with pa.OSFile(self.path, "rb") as handle:
             reader = pacsv.open_csv(
                 handle,

@@ -166,8 +166,8 @@ def to_time(col: RawColumn, decimal: str = ".") -> tuple[NDArray[np.float64], ND
     Numbers are taken as seconds. Text that is not a number is read as an ISO 8601 time and
     becomes seconds since 1970-01-01 UTC; a time without a zone is taken as UTC, since a log
     rarely says its zone and a wrong but consistent offset changes no duration. A ROS time
-    (``sec`` and ``nanosec`` fields) becomes ``sec + nanosec / 1e9``. Float seconds since 1970
-    resolve about 0.2 µs, far below any step of a plant log.
+    (``sec`` and ``nanosec`` fields) becomes ``sec + nanosec / 1e9``; a float resolves
+    seconds since 1970 to a fraction of a microsecond, far below any step of a plant log.
     """
     values, codes = to_float(col, decimal)
     bad = np.flatnonzero(codes == NON_NUMERIC)

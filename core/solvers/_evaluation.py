@@ -52,15 +52,14 @@ FULL_EVALUATION_MAX_STATES = 8000
 _G_BLOCK_BYTES = 128 * 2**20
 
 # Above this fill of the sparse LU (entries of L + U per S²) its solve for the identity is
-# slower than LAPACK's dense inverse, whose BLAS-3 kernels do ~20× more flops per second
-# than SuperLU's column-by-column triangular solves; measured crossover near 0.05.
+# slower than LAPACK's dense inverse (BLAS-3 kernels against SuperLU's column-by-column
+# triangular solves); the crossover figures are in bench/README.md, "Solver tuning".
 _SPARSE_INVERSE_MAX_FILL = 0.05
 
 # From this many states on, the diagonal method's policy systems are solved iteratively
-# (:func:`_iterate`) instead of by sparse LU, whose fill grows with the grid's dimension: on
-# a 2-D grid of 1296 cells the LU stores a few 10³ entries, on 10⁵ cells of a 5-D grid
-# SuperLU had not finished one factorisation after 150 s. Below it, the exact LU solve
-# keeps the evaluation exact to rounding (what the tests against dense algebra check).
+# (:func:`_iterate`) instead of by sparse LU, whose fill grows with the grid's dimension
+# (figures: bench/README.md, "Solver tuning"). Below it, the exact LU solve keeps the
+# evaluation exact to rounding (what the tests against dense algebra check).
 ITERATIVE_MIN_STATES = 20_000
 _COLUMNS_RTOL = 1e-9
 
@@ -175,11 +174,9 @@ def policy_inverse(prep: Prepared, pi: NDArray[np.float64], gamma: float) -> NDA
     most ``_SPARSE_INVERSE_MAX_FILL · S²`` entries in L + U (state-local data with few
     successors per pair), ``W`` is that LU's solution for the identity plus the
     Sherman–Morrison term of the rank-one prior part, which is exact; otherwise LAPACK's
-    dense inverse. Measured on two 1296-state plant grids: with a fill of 4·10³ entries
-    0.08 s against 0.08–0.48 s for ``scipy.linalg.inv`` on the loaded machine (the same
-    ``W`` to 4·10⁻¹⁶); with a fill of 2.2·10⁵ (0.13 S²) 0.29 s against 0.11 s, so that one
-    stays dense, after a 0.014 s factorisation spent to find out once per solve
-    (``prep.inverse.dense``).
+    dense inverse. A sparse fill is cheaper than the dense inverse and gives the same ``W``
+    to rounding; a dense fill is not, and the factorisation spent to find that out is paid
+    once per solve (``prep.inverse.dense``). Figures: bench/README.md, "Solver tuning".
     """
     cache = prep.inverse
     entry = cache.entry
@@ -224,9 +221,8 @@ def _factorise(sparse: sp.csr_array, factor: float) -> spla.SuperLU:
     ``sparse`` is substochastic and ``factor < 1``, so every row of the matrix is strictly
     diagonally dominant (its diagonal exceeds the rest of the row by at least 1 − factor),
     and so is every symmetric permutation of it: Gaussian elimination needs no pivoting
-    (growth factor at most 2). Symmetric mode keeps the diagonal as pivots; measured on the
-    plant grid of bench/plant_grid.py, the DUIPI solve took 0.355 s instead of 0.415 s, with
-    the same values to 1e-15.
+    (growth factor at most 2). Symmetric mode keeps the diagonal as pivots, which is faster
+    with the same values to rounding (bench/README.md, "Solver tuning").
     """
     s = sparse.shape[0]
     matrix = sp.csc_array(sp.eye_array(s, format="csc") - factor * sparse)
@@ -293,12 +289,11 @@ def _solve_policy_system(
 
     Small problems: dense LAPACK. Medium ones: the matrix is ``A₀ − factor·u cᵀ`` with
     ``A₀ = I − factor·sparse`` an M-matrix; a sparse LU of ``A₀`` (SuperLU, COLAMD order)
-    and Sherman–Morrison for the rank-one part of a Dirichlet prior give the exact solution.
-    Measured on 10⁵ states of a 1-D chain with 7·10⁵ stored entries: LU 0.12 s, against 4.4 s
-    for value iteration and 6–37 s for BiCGSTAB / GMRES / LGMRES. Beyond
+    and Sherman–Morrison for the rank-one part of a Dirichlet prior give the exact solution,
+    far faster than value iteration or Krylov methods on a chain. Beyond
     ``ITERATIVE_MIN_STATES`` states: fixed-point iteration (see :func:`_iterate`), because
-    the LU's fill grows with the dimension of the grid: on 10⁵ cells of a 5-D grid SuperLU
-    had not finished one factorisation after 150 s.
+    the LU's fill grows with the dimension of the grid. Figures: bench/README.md, "Solver
+    tuning".
 
     Args:
         prep: The prepared estimate (its ``warm`` cache holds the iteration's start).
@@ -362,9 +357,9 @@ def _solve_direct(
     s = prep.n_states
     if s <= DENSE_SOLVE_MAX_STATES:
         a_mat = prep.identity - factor * prep.dense_policy_matrix(op, weight)
-        # LAPACK's gesv directly: numpy.linalg.solve's checks and wrapping cost 4 µs more per
-        # call, and a DUIPI evaluation at RiverSwim's size (~40 µs) makes two. The matrix is
-        # strictly diagonally dominant (I − γ·substochastic), so it is never singular.
+        # LAPACK's gesv directly: numpy.linalg.solve's checks cost a good part of a small
+        # evaluation (bench/README.md, "Solver tuning"). The matrix is strictly diagonally
+        # dominant (I − γ·substochastic), so it is never singular.
         _, _, solution, info = _gesv(a_mat, rhs)
         if info != 0:
             msg = f"LAPACK gesv failed on a policy system (info = {info})"

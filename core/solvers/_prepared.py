@@ -23,10 +23,9 @@ from core.estimate import Estimate, SparseRankOne
 
 __all__ = ["DENSE_SOLVE_MAX_STATES", "Factorisation", "InverseCache", "Prepared", "prepare"]
 
-# Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (a few
-# µs at RiverSwim's size, where building scipy objects would dominate); beyond it a sparse
-# LU wins: at S = 1296 with 2·10³ stored entries the two dense O(S³) solves of one DUIPI
-# evaluation take ~1 s.
+# Up to this many states, S×S policy matrices are formed densely and solved by LAPACK (on
+# small problems building scipy objects would dominate); beyond it a sparse LU wins
+# (figures: bench/README.md, "Solver tuning").
 DENSE_SOLVE_MAX_STATES = 200
 
 # Operators with at most this many entries (S·A × (S+1)) are also held densely: one BLAS
@@ -35,8 +34,8 @@ DENSE_SOLVE_MAX_STATES = 200
 _DENSE_OPERATOR_MAX_ENTRIES = 4096
 
 # Up to this many stored entries a matrix-vector product is one numpy gather + bincount,
-# which avoids scipy's per-call overhead (~10 µs) that dominates tiny problems (RiverSwim
-# solved in an online loop); beyond it scipy's CSR kernel is faster.
+# which avoids scipy's per-call overhead that dominates tiny problems (RiverSwim solved in
+# an online loop); beyond it scipy's CSR kernel is faster.
 _BINCOUNT_MAX_NNZ = 20_000
 
 
@@ -184,8 +183,8 @@ class Prepared:
         """P's sparse part on its rows with a non-terminal entry and on the S non-terminal columns.
 
         Returns the rows and that part (CSR). Only the full-matrix evaluation uses it, hence
-        formed on first use (at RiverSwim's size building it had been 8 % of an online DUIPI
-        step).
+        formed on first use (building it is a noticeable part of a small DUIPI step;
+        bench/README.md, "Solver tuning").
         """
         op, s = self.P, self.n_states
         keep = op.col < s
@@ -241,8 +240,8 @@ class Prepared:
 
         The sparse part is ``Π @ op`` with ``Π`` the ``(S, S·A)`` weight matrix, one sparse
         product: only the rows with a non-zero weight enter (a deterministic π keeps one row
-        per state, so the product stores ``nnz / A`` entries), in ~0.02 s for 5.5·10⁶
-        stored entries, against 0.6 s for assembling the same matrix from coordinates.
+        per state, so the product stores ``nnz / A`` entries), far faster than assembling
+        the same matrix from coordinates (bench/README.md, "Solver tuning").
 
         Returns:
             ``(sparse, u, c)`` with the matrix ``sparse + outer(u, c)``, ``sparse`` of shape

@@ -291,9 +291,9 @@ def _gram_factor(
 
     Gram–Schmidt over the rows (twice, for orthogonality in floating point): a row whose
     remainder is below ``_GRAM_RTOL`` of the largest row norm adds no basis vector. The
-    sequences converge geometrically, so the basis stays small (5 vectors for 459 steps on
-    bench/validation.py's plant) and this costs O(T · k · S), where a dense eigensolver of
-    the (T × T) Gram matrix took a second.
+    sequences converge geometrically, so the basis stays small and this costs O(T · k · S),
+    far less than a dense eigensolver of the (T × T) Gram matrix (figures: bench/README.md,
+    "core.validation").
     """
     rows = np.vstack(shifted) * np.sqrt(col_support)[None, :]
     tol = _GRAM_RTOL * max(float(np.linalg.norm(rows, axis=1).max(initial=0.0)), 1e-300)
