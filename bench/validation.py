@@ -17,6 +17,12 @@ full-matrix :func:`evaluate` of the behaviour policy on the same model. Also the
 Run from the repository root::
 
     .venv/bin/python bench/validation.py [--steps 10000]
+    .venv/bin/python bench/validation.py --large 1000000   # 10⁵ cells × 5 actions
+
+``--large N`` instead times the prediction with σ of the uniform policy from 1000 random
+starts over H steps on ``_plant.py``'s 10⁵-cell grid (N scattered transitions, Dirichlet
+α = 1/S, sample-mean rewards), against the DUIPI (diagonal) evaluation of the same policy,
+the only σ that exists at that size.
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 from bench._common import peak_rss_mib, print_environment, timed2
-from core import DirichletTransitions, NormalRewards, evaluate, fit, solve
+from bench._plant import PlantGrid
+from core import DirichletTransitions, MeanRewards, NormalRewards, evaluate, fit, solve
 from core.improvement import Batch, empirical_behaviour
 from core.validation import default_horizon, holdout, predict, segment, validate
 
@@ -114,10 +121,47 @@ def run(batch: Batch, gamma: float, alpha: float) -> None:
     _row([*head, "validate (held-out)", f"{wall:.2f}", f"{cpu:.2f}", text])
 
 
+def large(transitions: int) -> None:
+    """Cost at 10⁵ cells × 5 actions (``_plant.py``'s scattered log, α = 1/S)."""
+    plant = PlantGrid(10, 5, 5)
+    rng = np.random.default_rng(0)
+    counts = plant.counts(transitions, rng)
+    est = fit(counts, DirichletTransitions(1.0 / plant.n_states), MeanRewards())
+    uniform = np.full((plant.n_states, plant.n_actions), 1.0 / plant.n_actions)
+    starts = rng.integers(0, plant.n_states, 1000)
+    for gamma in (0.95, 0.99):
+        h = default_horizon(gamma)
+        horizon = np.full(starts.size, h)
+        pred, wall, cpu = timed2(partial(predict, est, [uniform], gamma, starts, horizon))
+        head = [gamma, h, "1/S", f"{starts.size} starts"]
+        text = f"{pred.mean:.4g} ± {pred.sigma:.3g}"
+        _row([*head, "predict uniform π, σ", f"{wall:.2f}", f"{cpu:.2f}", text])
+        d0 = np.bincount(starts, minlength=plant.n_states) / starts.size
+        ev, wall, cpu = timed2(
+            partial(evaluate, est, uniform, gamma=gamma, method="diagonal", start=d0)
+        )
+        text = f"{ev.start_expected:.4g} ± {ev.start_sigma:.3g} (infinite horizon, diagonal σ)"
+        _row([*head, "baseline: DUIPI evaluate", f"{wall:.2f}", f"{cpu:.2f}", text])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument(
+        "--large",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: cost of the prediction at 10⁵ cells × 5 actions from N transitions",
+    )
     args = parser.parse_args()
+    if args.large:
+        print_environment("core.validation.predict at 10⁵ cells × 5 actions")
+        _row(["γ", "H", "α", "starts", "step", "wall s", "CPU s", "result"])
+        _row(["---"] * 8)
+        large(args.large)
+        print(f"# peak RSS {peak_rss_mib():.0f} MiB")
+        return
     print_environment("core.validation on a 1728-cell × 3-action continuing log")
     batch = log(args.steps, np.random.default_rng(0))
     _row(["γ", "H", "α", "segments", "step", "wall s", "CPU s", "result"])

@@ -47,6 +47,7 @@ from core.estimate import Estimate
 __all__ = ["Prediction", "logged_values", "predict", "value_sequence"]
 
 _GRAM_RTOL = 1e-12
+_BLOCK_FLOATS = 8_000_000  # 64 MB of occupancies per block of steps
 _POLICY_ATOL = 1e-9
 
 
@@ -249,20 +250,31 @@ def _variance(
     big_b = np.zeros(n_rows)
     y_entries = np.zeros(entry_rows.size)
     z = np.zeros((n_rows, 0 if factor is None else factor.shape[1]))
+    # The products with P, PR and the Gram factor take a block of steps at a time (BLAS-3
+    # instead of one pass over the S·A rows per step); the occupancy itself is sequential.
+    block = int(np.clip(_BLOCK_FLOATS // max(n_rows, 1), 1, 32))
+    buffer = np.empty((block, n_rows))
     for j, (pi, a_j, v) in enumerate(zip(pis, coef, shifted, strict=True)):
         x = np.zeros(n_states)
+        taus: list[int] = []
         for tau in range(t_max - 1, -1, -1):
             if tau < t_max - 1:
                 flow = x[row_state] * pi
                 x = gamma * (p_t @ flow + op.col_support * (op.row_weight @ flow))[:n_states]
             x += injection.get(tau, 0.0)
-            m = a_j * x[row_state] * pi
+            m = buffer[len(taus)]
+            np.multiply(a_j * x[row_state], pi, out=m)
             big_m += m
-            big_b += m * op.matvec(v[tau])
-            big_a += m * est.PR.matvec(v[tau])
             y_entries += m[entry_rows] * v[tau][entry_cols]
+            taus.append(tau)
+            if len(taus) < block and tau > 0:
+                continue
+            occupancy, succ = buffer[: len(taus)], v[taus].T
+            big_b += np.einsum("ij,ji->i", op.matvec(succ), occupancy)
+            big_a += np.einsum("ij,ji->i", est.PR.matvec(succ), occupancy)
             if factor is not None:
-                z += np.outer(m, factor[j * t_max + tau])
+                z += occupancy.T @ factor[j * t_max + np.array(taus)]
+            taus = []
     sum_pg2 = big_m**2 * est.r2_mean + 2.0 * gamma * big_m * big_a
     sum_py2 = np.bincount(entry_rows, weights=op.data * y_entries**2, minlength=n_rows)
     if factor is not None:
