@@ -27,7 +27,8 @@ Every ``V_τ`` is shifted by its mean over the cells before it enters the varian
 then moves by a constant in k, which leaves the variance exactly unchanged but keeps the
 difference ``Σ p g² − (Σ p g)²`` free of the cancellation that a reward offset would cause.
 
-Memory: the value sequences, ``(T_max + 1) · (S + 1)`` floats per policy.
+Memory: the value sequences, ``(T_max + 1) · (S + 1)`` floats per policy, and the
+occupancy accumulators, a few ``S·A``-vectors plus ``S·A × k`` for the Gram factor.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from core.estimate import Estimate
 __all__ = ["Prediction", "logged_values", "predict", "value_sequence"]
 
 _GRAM_RTOL = 1e-12
+_BLOCK_FLOATS = 8_000_000  # 64 MB of occupancies per block of steps
 _POLICY_ATOL = 1e-9
 
 
@@ -233,8 +235,12 @@ def _variance(
     op = est.P
     entry_rows, entry_cols = op.entry_rows, op.indices
     p_t = sp.csr_array(op.sparse.T)
-    # Successor values V_τ, τ = 0 .. T−1, each shifted by its mean over the cells (exact).
-    shifted = [v[:t_max] - v[:t_max, :n_states].mean(axis=1, keepdims=True) for v in values]
+    # Successor values V_τ, τ = 0 .. T−1, each shifted by its mean over the cells (exact);
+    # in place, as the caller is done with the values: one (T + 1)(S + 1) array per policy.
+    shifted = []
+    for v in values:
+        v -= v[:, :n_states].mean(axis=1, keepdims=True)
+        shifted.append(v[:t_max])
     factor = _gram_factor(shifted, op.col_support) if np.any(op.row_weight) else None
     injection = _injections(s0, h, w, n_states, t_max)
 
@@ -244,20 +250,31 @@ def _variance(
     big_b = np.zeros(n_rows)
     y_entries = np.zeros(entry_rows.size)
     z = np.zeros((n_rows, 0 if factor is None else factor.shape[1]))
+    # The products with P, PR and the Gram factor take a block of steps at a time (BLAS-3
+    # instead of one pass over the S·A rows per step); the occupancy itself is sequential.
+    block = int(np.clip(_BLOCK_FLOATS // max(n_rows, 1), 1, 32))
+    buffer = np.empty((block, n_rows))
     for j, (pi, a_j, v) in enumerate(zip(pis, coef, shifted, strict=True)):
         x = np.zeros(n_states)
+        taus: list[int] = []
         for tau in range(t_max - 1, -1, -1):
             if tau < t_max - 1:
                 flow = x[row_state] * pi
                 x = gamma * (p_t @ flow + op.col_support * (op.row_weight @ flow))[:n_states]
             x += injection.get(tau, 0.0)
-            m = a_j * x[row_state] * pi
+            m = buffer[len(taus)]
+            np.multiply(a_j * x[row_state], pi, out=m)
             big_m += m
-            big_b += m * op.matvec(v[tau])
-            big_a += m * est.PR.matvec(v[tau])
             y_entries += m[entry_rows] * v[tau][entry_cols]
+            taus.append(tau)
+            if len(taus) < block and tau > 0:
+                continue
+            occupancy, succ = buffer[: len(taus)], v[taus].T
+            big_b += np.einsum("ij,ji->i", op.matvec(succ), occupancy)
+            big_a += np.einsum("ij,ji->i", est.PR.matvec(succ), occupancy)
             if factor is not None:
-                z += np.outer(m, factor[j * t_max + tau])
+                z += occupancy.T @ factor[j * t_max + np.array(taus)]
+            taus = []
     sum_pg2 = big_m**2 * est.r2_mean + 2.0 * gamma * big_m * big_a
     sum_py2 = np.bincount(entry_rows, weights=op.data * y_entries**2, minlength=n_rows)
     if factor is not None:
@@ -290,17 +307,20 @@ def _gram_factor(
     """``L`` with ``L Lᵀ = G``, ``G = V C Vᵀ`` over all (policy, τ) rows, to ``_GRAM_RTOL``.
 
     Gram–Schmidt over the rows (twice, for orthogonality in floating point): a row whose
-    remainder is below ``_GRAM_RTOL`` of the largest row norm adds no basis vector. The
-    sequences converge geometrically, so the basis stays small and this costs O(T · k · S),
-    far less than a dense eigensolver of the (T × T) Gram matrix (figures: bench/README.md,
-    "core.validation").
+    remainder is below ``_GRAM_RTOL`` of a bound on the largest row norm adds no basis
+    vector. The sequences converge geometrically, so the basis stays small and this costs
+    O(T · k · S), far less than a dense eigensolver of the (T × T) Gram matrix (figures:
+    bench/README.md, "core.validation").
     """
-    rows = np.vstack(shifted) * np.sqrt(col_support)[None, :]
-    tol = _GRAM_RTOL * max(float(np.linalg.norm(rows, axis=1).max(initial=0.0)), 1e-300)
+    root = np.sqrt(col_support)
+    n_rows = sum(v.shape[0] for v in shifted)
+    largest = max(float(np.abs(v).max(initial=0.0)) for v in shifted)
+    tol = _GRAM_RTOL * max(largest * float(np.linalg.norm(root)), 1e-300)
     basis: list[NDArray[np.float64]] = []
-    coef = np.zeros((rows.shape[0], 0))
+    coef = np.zeros((n_rows, 0))
+    rows = (row for v in shifted for row in v)  # no stacked copy of the sequences
     for i, row in enumerate(rows):
-        rest = row.copy()
+        rest = row * root
         if basis:
             q = np.array(basis)
             proj = q @ rest
@@ -311,6 +331,6 @@ def _gram_factor(
         norm = float(np.linalg.norm(rest))
         if norm > tol:
             basis.append(rest / norm)
-            coef = np.hstack([coef, np.zeros((rows.shape[0], 1))])
+            coef = np.hstack([coef, np.zeros((n_rows, 1))])
             coef[i, -1] = norm
     return coef
