@@ -7,7 +7,7 @@ that many ``act`` queries never walk the report's cells again.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,7 +16,41 @@ from core.errors import SpecError
 from core.grid import Grid
 from core.report import Report
 
-__all__ = ["PolicyLookup", "act"]
+__all__ = ["PolicyLookup", "Suggestion", "act"]
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """What the policy suggests in one looked-up state.
+
+    Attributes:
+        cell: The state's grid cell (row-major id).
+        index: Its bin index per dimension, length ``d``.
+        clipped: Whether a value lay outside the grid (clipped to the border).
+        visits: Logged transitions from the cell.
+        supported: Whether the log has data in the cell (``visits > 0``).
+        deferred: Whether the policy leaves the cell to the operators (``probs`` are then
+            their distribution estimated from the log).
+        probs: π(a|cell) per action, length ``A``.
+        action: The suggested action index: highest π, lowest index on ties.
+        action_value: The suggested action's logged code (or bin centre).
+        q: Q(cell, a) per action, length ``A``.
+        sigma_q: σQ(cell, a) per action, length ``A``.
+        q_u: Q − ξσQ per action, length ``A``.
+    """
+
+    cell: int
+    index: tuple[int, ...]
+    clipped: bool
+    visits: int
+    supported: bool
+    deferred: bool
+    probs: list[float]
+    action: int
+    action_value: float
+    q: list[float]
+    sigma_q: list[float]
+    q_u: list[float]
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,8 +110,8 @@ class PolicyLookup:
 
     def lookup(
         self, states: ArrayLike, *, fallback: Literal["operators", "refuse"] = "operators"
-    ) -> list[dict[str, Any]]:
-        """Look states up: see :func:`act` for the fields of each result.
+    ) -> list[Suggestion]:
+        """Look states up: one :class:`Suggestion` per state, in order.
 
         Raises:
             SpecError: Bad states (shape or values the grid rejects), or with
@@ -97,20 +131,20 @@ class PolicyLookup:
             )
             raise SpecError(msg, state=i, cell=int(cells[i]))
         return [
-            {
-                "cell": int(c),
-                "index": list(self.grid.cell_index(int(c))),
-                "clipped": bool(clipped[i]),
-                "visits": int(self.visits[c]),
-                "supported": bool(self.visits[c] > 0),
-                "deferred": bool(self.deferred[c]),
-                "probs": self.probs[c].tolist(),
-                "action": int(self.best[c]),
-                "action_value": self.action_values[int(self.best[c])],
-                "q": self.q[c].tolist(),
-                "sigma_q": self.sigma_q[c].tolist(),
-                "q_u": self.q_u[c].tolist(),
-            }
+            Suggestion(
+                cell=int(c),
+                index=tuple(self.grid.cell_index(int(c))),
+                clipped=bool(clipped[i]),
+                visits=int(self.visits[c]),
+                supported=bool(self.visits[c] > 0),
+                deferred=bool(self.deferred[c]),
+                probs=self.probs[c].tolist(),
+                action=int(self.best[c]),
+                action_value=self.action_values[int(self.best[c])],
+                q=self.q[c].tolist(),
+                sigma_q=self.sigma_q[c].tolist(),
+                q_u=self.q_u[c].tolist(),
+            )
             for i, c in enumerate(cells.tolist())
         ]
 
@@ -122,7 +156,7 @@ def act(
     *,
     xi: float | None = None,
     fallback: Literal["operators", "refuse"] = "operators",
-) -> list[dict[str, Any]]:
+) -> list[Suggestion]:
     """Look states up in a report's policy.
 
     Args:
@@ -135,11 +169,7 @@ def act(
             distribution estimated from the log (``deferred``); ``"refuse"`` raises.
 
     Returns:
-        Per state: ``cell`` (id), ``index`` (bins), ``clipped``, ``visits`` (logged
-        transitions from the cell), ``supported`` (visits > 0), ``deferred`` (the policy
-        leaves the cell to the operators), ``probs``, ``action``
-        (suggested index: highest π, lowest index on ties), ``action_value`` (its logged
-        code), ``q``, ``sigma_q``, ``q_u`` (lists per action).
+        One :class:`Suggestion` per state, in order.
 
     Raises:
         SpecError: Bad states, ``xi`` not in the report, or a cell without data with

@@ -24,11 +24,13 @@ from core.grid import Grid
 from core.logs import LogStats, read_log
 from core.pipeline import FittedModel, fit_model, solve_model
 from core.report import Report
-from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
+from core.report.assemble import coverage_warnings
+from core.spec import LogSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
+from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import NotFound
-from service.job_context import ProgressReporter, WorkerContext
+from service.job_context import Progress, ProgressReporter, WorkerContext
 from service.resources import TARGET_KIND
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
 from service.store import Store
@@ -43,8 +45,6 @@ __all__ = [
     "run_task",
     "solve_policy",
 ]
-
-Progress = Callable[..., None] | None
 
 
 def _parquet_source(path: Path, chunk_rows: int) -> Callable[[], Iterator[pd.DataFrame]]:
@@ -67,7 +67,7 @@ _UPLOAD = "the uploaded log"
 
 
 def ingest_dataset(
-    context: WorkerContext, dataset_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, dataset_id: str, request: DatasetRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Parse a dataset's uploaded log into its canonical Parquet table.
 
@@ -78,7 +78,7 @@ def ingest_dataset(
         The :class:`~service.schemas.DatasetSummary` as a JSON object.
     """
     directory = resource_dir(context.data_dir, "dataset", dataset_id)
-    spec = LogSpec.model_validate(request["spec"])
+    spec = request.spec
     stats = LogStats()
     source = directory / SOURCE
     with atomic_path(directory / TABLE) as tmp:
@@ -122,7 +122,7 @@ def _dataset_summary(stats: LogStats, spec: LogSpec) -> dict[str, Any]:
 
 
 def fit_dataset_model(
-    context: WorkerContext, model_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, model_id: str, request: ModelRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Fit a model on its dataset's canonical table and store it as npz + JSON.
 
@@ -132,8 +132,8 @@ def fit_dataset_model(
     Returns:
         The :class:`~service.schemas.ModelSummary` as a JSON object.
     """
-    parquet = resource_dir(context.data_dir, "dataset", request["dataset_id"]) / TABLE
-    total = max(int(request["dataset_rows"]), 1)
+    parquet = resource_dir(context.data_dir, "dataset", request.dataset_id) / TABLE
+    total = max(request.dataset_rows, 1)
 
     def on_rows(stage: str, rows: int) -> None:
         if progress is not None:
@@ -141,9 +141,9 @@ def fit_dataset_model(
 
     model = fit_model(
         _parquet_source(parquet, context.chunk_rows),
-        LogSpec.model_validate(request["log"]),
-        GridSpec.model_validate(request["grid"]),
-        EstimatorSpec.model_validate(request["estimator"]),
+        request.log,
+        request.grid,
+        request.estimator,
         progress=on_rows,
         max_cells=context.max_cells,
     )
@@ -158,15 +158,6 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
     grid, cov, t = model.grid, model.coverage, model.tally
     visited_pairs = cov.pair_visits[cov.pair_visits > 0]
     cell_visits = cov.cell_visits[cov.visited]
-    warnings = []
-    unvisited = grid.n_cells - cov.n_visited
-    if unvisited:
-        warnings.append(f"{unvisited} of {grid.n_cells} cells have no data")
-    untried = int(cov.untried.sum())
-    if untried:
-        warnings.append(f"{untried} (cell, action) pairs were never tried in visited cells")
-    if t.clipped_rows:
-        warnings.append(f"{t.clipped_rows} row(s) had state values outside the grid (clipped)")
     coverage = Coverage(
         cells=grid.n_cells,
         visited_cells=cov.n_visited,
@@ -175,7 +166,7 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
         per_visited_cell_min=int(cell_visits.min()) if cell_visits.size else 0,
         per_visited_cell_median=float(np.median(cell_visits)) if cell_visits.size else 0.0,
         per_visited_pair_min=int(visited_pairs.min()) if visited_pairs.size else 0,
-        pairs_untried=untried,
+        pairs_untried=int(cov.untried.sum()),
         unvisited_neighbours=int(cov.unvisited_neighbours.size),
         clipped={d.name: int(n) for d, n in zip(grid.dims, t.clipped, strict=True)},
         clipped_rows=t.clipped_rows,
@@ -187,7 +178,7 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
         edges={d.name: d.points.tolist() for d in grid.dims},
         action_values=grid.action.centres().tolist(),
         coverage=coverage,
-        warnings=warnings,
+        warnings=[w.message for w in coverage_warnings(model)],
     )
     return summary.model_dump(mode="json")
 
@@ -210,15 +201,15 @@ def load_model(data_dir: Path, model_id: str) -> FittedModel:
 
 
 def solve_policy(
-    context: WorkerContext, policy_id: str, request: dict[str, Any], progress: Progress
+    context: WorkerContext, policy_id: str, request: PolicyRequest, progress: Progress | None
 ) -> dict[str, Any]:
     """Solve a stored model and store the report as JSON.
 
     Returns:
         A small summary for the row: ξ values, whether every solve converged.
     """
-    model = load_model(context.data_dir, request["model_id"])
-    report = solve_model(model, SolveSpec.model_validate(request["solve"]), progress=progress)
+    model = load_model(context.data_dir, request.model_id)
+    report = solve_model(model, request.solve, progress=progress)
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / REPORT, report.model_dump(mode="json"))
@@ -238,13 +229,10 @@ def load_report(data_dir: Path, policy_id: str) -> Report:
     return Report.model_validate_json(load_report_bytes(data_dir, policy_id))
 
 
-_TASKS = {"ingest": ingest_dataset, "fit": fit_dataset_model, "solve": solve_policy}
-
-
 def run_task(
     context: WorkerContext, kind: str, target_id: str, reporter: ProgressReporter
 ) -> dict[str, Any]:
-    """Run the task of a job: look the target's request up and dispatch on ``kind``.
+    """Run the task of a job: read the target's request document and dispatch on ``kind``.
 
     Raises:
         NotFound: The target resource no longer exists (deleted while queued).
@@ -253,4 +241,8 @@ def run_task(
     if row is None:
         msg = f"{TARGET_KIND[kind]} {target_id!r} was deleted before its job ran"
         raise NotFound(msg)
-    return _TASKS[kind](context, target_id, row.request, reporter)
+    if kind == "ingest":
+        return ingest_dataset(context, target_id, DatasetRequest.read(row.request), reporter)
+    if kind == "fit":
+        return fit_dataset_model(context, target_id, ModelRequest.read(row.request), reporter)
+    return solve_policy(context, target_id, PolicyRequest.read(row.request), reporter)

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from core.fitted import FittedModel
     from core.improvement_stage import Outcome, Stage
 
-__all__ = ["Solved", "assemble_report"]
+__all__ = ["Solved", "assemble_report", "coverage_warnings"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -362,9 +362,11 @@ def _check_info(check: ModelCheck, gamma: float) -> ModelCheckInfo:
     )
 
 
-def _data_warnings(
-    model: FittedModel, check: ModelCheck, method: Literal["full", "diagonal"]
-) -> list[ReportWarning]:
+def coverage_warnings(model: FittedModel) -> list[ReportWarning]:
+    """What the fitted model's data leave out: unvisited cells, untried pairs, clipped values.
+
+    The report carries these, and the service's model summary shows the same messages.
+    """
     t, cov = model.tally, model.coverage
     out = []
     unvisited = model.grid.n_cells - cov.n_visited
@@ -394,6 +396,13 @@ def _data_warnings(
                 ),
             )
         )
+    return out
+
+
+def _data_warnings(
+    model: FittedModel, check: ModelCheck, method: Literal["full", "diagonal"]
+) -> list[ReportWarning]:
+    out = coverage_warnings(model)
     if not check.applicable:
         out.append(ReportWarning(code="no-model-check", message="model check " + check.description))
     elif not check.passed:
