@@ -13,12 +13,12 @@ the safe-policy-improvement literature — and by the benchmarks that compare th
 
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._guaranteed import (
-    SIGMAQ_METHODS,
     GuaranteedImprovement,
     guaranteed_improvement,
     guaranteed_improvements,
 )
 from core.improvement._ml import MLModel
+from core.improvement._registry import SIGMAQ_METHODS
 from core.improvement.reference import REFERENCE_METHODS, ImprovementMethod
 from core.improvement.soft_spibb import approx_soft_spibb
 from core.improvement.spibb import basic_rl, pi_b_spibb, pi_leq_b_spibb, ramdp

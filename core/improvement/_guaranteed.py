@@ -26,7 +26,6 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import partial
 
@@ -46,7 +45,6 @@ __all__ = [
     "DEFAULT_BOOTSTRAP",
     "DEFAULT_PESSIMISM",
     "DEFAULT_THRESHOLDS",
-    "SIGMAQ_METHODS",
     "Candidate",
     "GuaranteedImprovement",
     "guaranteed_improvement",
@@ -424,40 +422,6 @@ def _decide(
     verdict = "collect-more-data" if model_gain > 0 else "not-better"
     top = _top_pairs(pair) if verdict == "collect-more-data" else []
     return replace(keep, verdict=verdict, best=best, collect_more_data=top)
-
-
-def _registered(xi: float) -> Callable[..., Improvement]:
-    def method(
-        batch: Batch,
-        *,
-        gamma: float,
-        behaviour: NDArray[np.float64] | None = None,
-        start: NDArray[np.float64] | None = None,
-        **params: float,
-    ) -> Improvement:
-        return guaranteed_improvement(
-            batch,
-            gamma=gamma,
-            xi=xi,
-            behaviour=behaviour,
-            start=start,
-            alpha=float(params.get("alpha", DEFAULT_ALPHA)),
-            pessimism=float(params.get("pessimism", DEFAULT_PESSIMISM)),
-            bootstrap=int(params.get("bootstrap", DEFAULT_BOOTSTRAP)),
-            holdout=float(params.get("holdout", 0.0)),
-        )
-
-    method.__doc__ = f"SigmaQ's guaranteed improvement at ξ = {xi:g} (registry entry)."
-    return method
-
-
-SIGMAQ_METHODS: dict[str, Callable[..., Improvement]] = {
-    "sigmaq-xi1": _registered(1.0),
-    "sigmaq-xi2": _registered(2.0),
-}
-"""SigmaQ's method for the benchmarks' registry, at ξ = 1 and 2 (other keyword arguments of
-the harness, e.g. N∧ or κ of the reference methods, are ignored; ``alpha``, ``pessimism``
-and ``holdout`` are passed on)."""
 
 
 def _top_pairs(pair: NDArray[np.float64]) -> list[tuple[int, int, float]]:
