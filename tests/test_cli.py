@@ -78,10 +78,10 @@ def test_a_xi_sweep_from_the_command_line_writes_the_curve_and_the_table(tmp_pat
 
 def test_the_boiler_example_runs_end_to_end_and_its_report_validates(tmp_path: Path) -> None:
     out, table = tmp_path / "boiler.json", tmp_path / "boiler.csv"
-    # ξ = 0 keeps the test fast; the stochastic ξ = 1 solve of the example takes minutes today.
+    # The example's default objective: improvement over today's operation.
     code = main(
         ["solve", str(EXAMPLES / "boiler.csv"), "--spec", str(EXAMPLES / "boiler.json"),
-         "--xi", "0", "--out", str(out), "--table", str(table), "--quiet"]
+         "--xi", "1", "--out", str(out), "--table", str(table), "--quiet"]
     )  # fmt: skip
     assert code == 0
     text = out.read_text()
@@ -98,9 +98,17 @@ def test_the_boiler_example_runs_end_to_end_and_its_report_validates(tmp_path: P
     assert report.coverage.rows == 3300
     assert report.model_check.applicable
     assert report.solution().summary.evaluation == "full"
-    # The raw data never appear; every cell of the table is there.
+    imp = report.solution().improvement
+    assert (imp.method, imp.corrected) == ("sigmaq", True)
+    # Too little data on the pairs it would change: keep today's operation, everywhere.
+    assert imp.verdict == "collect-more-data"
+    assert imp.collect_more
+    assert all(c.deferred for c in report.solution().cells)
+    # The raw data never appear; every cell of the table is there, with its deferral.
     with table.open() as f:
-        assert sum(1 for _ in f) == 1 + 6 * 6 * 5 * 6
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6 * 6 * 5 * 6
+    assert {r["deferred"] for r in rows} == {"1"}
 
 
 def test_python_dash_m_service_runs_the_cli_with_exit_code_0(tmp_path: Path) -> None:

@@ -237,3 +237,45 @@ def test_the_coverage_pages_count_each_cell_and_action_of_the_log(
         assert cell["bounds"] == [[float(x), float(x)]]
         assert cell["action_visits"] == [int(expected.get((x, a), 0)) for a in (0, 1)]
         assert cell["visits"] == sum(cell["action_visits"])
+
+
+def test_the_default_solve_improves_on_todays_operation_and_act_says_where_it_defers(
+    client: TestClient, dataset: dict[str, Any]
+) -> None:
+    # A grid value the log never visits: its cell has no data.
+    grid = {"dims": [{"name": "x", "kind": "discrete", "values": [0, 1, 2, 3, 4]}]}
+    model = client.post("/v1/models", json={"dataset_id": dataset["id"], "grid": grid})
+    assert model.status_code == 201, model.text
+    accepted = client.post(
+        "/v1/policies", json={"model_id": model.json()["id"], "gamma": GAMMA, "xi": 1.0}
+    )
+    assert accepted.status_code == 202, accepted.text
+    policy_id = accepted.json()["id"]
+    assert wait_job(client, accepted.json()["job_id"])["status"] == "succeeded"
+    report = client.get(f"/v1/policies/{policy_id}").json()
+    assert report["version"] == 2
+    assert report["spec"]["solve"]["objective"] == "improvement"
+    imp = report["solutions"][0]["improvement"]
+    assert imp["method"] == "sigmaq"
+    assert imp["verdict"] in ("deploy", "not-better", "collect-more-data")
+    assert imp["validated"] in ("validated", "not-validated", "contradicted")
+    assert imp["guaranteed"] <= imp["expected"]
+    cells = report["solutions"][0]["cells"]
+    assert cells[4]["visits"] == 0
+    assert cells[4]["deferred"] is True
+
+    table = client.get(f"/v1/policies/{policy_id}/table").json()["data"]
+    assert [(r["visits"], r["deferred"]) for r in table] == [
+        (c["visits"], c["deferred"]) for c in cells
+    ]
+    acted = client.post(f"/v1/policies/{policy_id}/act", json={"states": [[1.0], [4.0]]})
+    assert acted.status_code == 200, acted.text
+    seen, empty = acted.json()["data"]
+    assert (seen["visits"], seen["supported"]) == (cells[1]["visits"], True)
+    assert (empty["visits"], empty["supported"], empty["deferred"]) == (0, False, True)
+    assert empty["probs"] == cells[4]["probs"]
+    refused = client.post(
+        f"/v1/policies/{policy_id}/act", json={"states": [[1.0], [4.0]], "fallback": "refuse"}
+    )
+    assert refused.status_code == 422
+    assert "no data in this cell: defer to the operator" in refused.json()["detail"]
