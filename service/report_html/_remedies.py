@@ -27,8 +27,8 @@ REMEDIES: dict[str, str] = {
         "trusted. Refine the grid (the plant is not Markov on this one) or collect more data."
     ),
     "no-model-check": (
-        "Nothing checked the model against observed returns. Solve with a hold-out fraction "
-        "(--holdout 0.2) on a log with enough episodes."
+        "Nothing checked the model against observed returns: the log has too few episodes or "
+        "segments for the held-out check. Log more (or longer) runs and solve again."
     ),
     "diagonal-evaluation": (
         "σ comes from the diagonal propagation and is too small to guarantee anything. Use a "
@@ -37,6 +37,10 @@ REMEDIES: dict[str, str] = {
     "no-gain": (
         "Do not deploy on this evidence: keep today's operation, or collect more data where "
         "the policy departs from it and solve again."
+    ),
+    "contradicted": (
+        "The held-out data rule out the model's claimed improvement. Do not deploy; check the "
+        "grid (a hidden state variable) and whether the operation changed during the log."
     ),
     "start": (
         "The start distribution was assumed. Record the episodes' first states, or give the "
