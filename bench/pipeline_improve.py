@@ -49,7 +49,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--evaluation", default="auto", choices=["auto", "full", "diagonal"])
     args = parser.parse_args()
-    print_environment()
+    print_environment("bench/pipeline_improve.py")
     values = list(range(SIDE))
     spec = PipelineSpec.model_validate(
         {
