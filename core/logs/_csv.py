@@ -49,6 +49,7 @@ class CsvSource(FileSource):
         self._chunk_rows = chunk_rows
         self._stats = stats
         self._numeric: set[str] = set()
+        self._next_row = 1
 
     def where(self, row: int, key: str) -> str:
         """Position text for error messages."""
@@ -57,6 +58,16 @@ class CsvSource(FileSource):
     def expected(self, code: int, key: str) -> str | None:
         """CSV has no source-specific expectations."""
         return None
+
+    def position(self) -> str:
+        """Where the reading is, for a failure of the parser."""
+        if self._next_row <= 1:
+            return "the header or the first data row" if self._spec.header else "data row 1"
+        return f"a line after data row {self._next_row - 1}"
+
+    def span(self, first: int, last: int) -> str:
+        """A range of data rows, for error messages."""
+        return f"data rows {first}–{last}"
 
     def batches(self) -> Iterator[RawBatch]:
         """Yield the raw batches in file order."""
@@ -76,6 +87,7 @@ class CsvSource(FileSource):
                 for part in self._record_batches(keys, typed=typed, skip=next_row - 1):
                     rows = np.arange(next_row, next_row + part.num_rows, dtype=np.int64)
                     next_row += part.num_rows
+                    self._next_row = next_row
                     self._stats.rows_read += part.num_rows
                     yield RawBatch(columns={k: part.column(k) for k in keys}, rows=rows)
                 return

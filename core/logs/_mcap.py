@@ -9,15 +9,14 @@ checks the requested topics.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 
 from core.errors import LogReadError
+from core.logs._boundary import is_data_error
 from core.logs._convert import RawBatch
 from core.logs._file import FileSource
 from core.logs._mcap_decode import Decoders, Topic
@@ -78,6 +77,15 @@ class McapSource(FileSource):
             return f"a message on topic {topic!r} at most {tolerance} s before the step"
         return None
 
+    def position(self) -> str:
+        """Where the reading is, for a failure of the parser."""
+        offset = self._records.offset if self._records is not None else 0
+        return f"the record at byte {offset}"
+
+    def span(self, first: int, last: int) -> str:
+        """A range of step messages, for error messages."""
+        return f"messages {first}–{last} on topic {self.topic!r}"
+
     # ----------------------------------------------------------------------------------------
     # Steps
     # ----------------------------------------------------------------------------------------
@@ -129,8 +137,10 @@ class McapSource(FileSource):
         """Fail before reading anything when an indexed file lacks a requested topic."""
         try:
             summary = SeekingReader(file, record_size_limit=self._limit).get_summary()
-        except (McapError, struct.error, ValueError, EOFError):
+        except Exception as err:
             # No usable summary (unindexed, truncated or corrupt): the streaming pass decides.
+            if not is_data_error(err):
+                raise
             summary = None
         finally:
             file.seek(0)

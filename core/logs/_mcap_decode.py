@@ -10,23 +10,20 @@ from __future__ import annotations
 
 import json
 import operator
-import struct
 from collections.abc import Callable
 from typing import Any
 
-from google.protobuf.message import DecodeError
-from mcap.exceptions import McapError
 from mcap.records import Channel, Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from core.errors import LogReadError
+from core.logs._boundary import is_data_error
 from core.logs._paths import compile_path, describe_failure, field_names, parse_path
 from core.logs.stats import LogStats
 
 __all__ = ["FIELD_ERRORS", "Decoders", "Topic"]
 
-DECODE_ERRORS = (ValueError, DecodeError, McapError, struct.error, IndexError)
 FIELD_ERRORS = (AttributeError, KeyError, IndexError, TypeError)
 
 
@@ -114,15 +111,21 @@ class Decoders:
         if decoder is None:
             decoder = self._decoder_for(self._channels[channel_id])
             self._decoders[channel_id] = decoder
+        # Any failure of a decoder on a payload is the payload's fault (the user-data boundary,
+        # core/logs/_boundary.py): the decoders' own exception classes are not a stable list.
         try:
             decoded = list(map(decoder, payloads))
-        except DECODE_ERRORS as group_error:
+        except Exception as group_error:
+            if not is_data_error(group_error):
+                raise
             for i, payload in enumerate(payloads):
                 try:
                     decoder(payload)
-                except DECODE_ERRORS as err:
-                    raise self._decode_error(topic, channel_id, first + i, err) from None
-            raise self._decode_error(topic, channel_id, first, group_error) from None
+                except Exception as err:
+                    if not is_data_error(err):
+                        raise
+                    raise self._decode_error(topic, channel_id, first + i, err) from err
+            raise self._decode_error(topic, channel_id, first, group_error) from group_error
         if decoded:
             self._check_kind(topic, decoded[0])
         return decoded
@@ -133,7 +136,7 @@ class Decoders:
         encoding = self._channels[channel_id].message_encoding
         msg = (
             f"Cannot read {self.path}: message {number} on topic {topic.name!r} "
-            f"cannot be decoded as {encoding}: {err}"
+            f"cannot be decoded as {encoding}: {str(err) or type(err).__name__}"
         )
         return LogReadError(msg, file=self.path, topic=topic.name, message_index=number)
 
@@ -158,12 +161,18 @@ class Decoders:
                 decoder = factory.decoder_for(channel.message_encoding, schema)
                 if decoder is not None:
                     return decoder
-        except (McapError, ValueError, TypeError, DecodeError) as err:
+        except Exception as err:
+            # Schema parsers raise anything (InvalidResourceName, DecodeError, ...).
+            if not is_data_error(err):
+                raise
+            detail = str(err) or type(err).__name__
             msg = (
                 f"Cannot read {self.path}: the schema of topic {channel.topic!r} cannot be "
-                f"used: {err}"
+                f"used: {detail}"
             )
-            raise LogReadError(msg, file=self.path, topic=channel.topic) from None
+            raise LogReadError(
+                msg, file=self.path, topic=channel.topic, cause=type(err).__name__
+            ) from err
         schema_encoding = schema.encoding if schema is not None else "none"
         msg = (
             f"Cannot read {self.path}: topic {channel.topic!r} has message encoding "

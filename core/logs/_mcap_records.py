@@ -1,9 +1,11 @@
 """The MCAP record loop: Schema, Channel, Chunk and Message records up to the footer.
 
 Reading uses the official ``mcap`` package for the file structure: its magic check, its record
-classes and :func:`mcap.stream_reader.get_chunk_data_stream` for decompression (zstd, lz4) and
-the chunk CRC. Two steps are done here instead, for speed (profile: bench/README.md,
-"Ingest"): the record loop is a plain ``read(9)`` per record that applies
+classes. Chunks are inflated by :mod:`core.logs._mcap_chunk` (bounded: no decompression
+bombs), and any failure of the parsing is a ``LogReadError`` naming the byte offset of the
+record (:mod:`core.logs._boundary`). Two steps are done here instead of in ``mcap``, for
+speed (profile: bench/README.md, "Ingest"): the record loop is a plain ``read(9)`` per record
+that applies
 ``record_size_limit`` to every record and *skips* index records by length (``StreamReader``
 parses every Message Index entry), and Message records inside a decompressed chunk are split
 with one ``struct.unpack_from`` each.
@@ -20,9 +22,11 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Message, Schema
-from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, read_magic
+from mcap.stream_reader import read_magic
 
 from core.errors import LogReadError
+from core.logs._boundary import is_data_error
+from core.logs._mcap_chunk import chunk_data
 from core.logs._mcap_order import Released
 
 __all__ = ["McapRecords"]
@@ -63,6 +67,8 @@ class McapRecords:
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}
         self.wanted: dict[int, Any] = {}
+        # Byte offset of the record being read, for error messages.
+        self.offset = 0
 
     def topic_counts(self) -> dict[str, int]:
         """Messages per topic name, sorted by name."""
@@ -88,12 +94,21 @@ class McapRecords:
                 elif isinstance(record, Channel):
                     self._add_channel(record)
         except Truncated as err:
-            msg = f"Cannot read {self.path}: the MCAP file is truncated ({err})"
-            raise LogReadError(msg, file=self.path) from None
-        except (McapError, CRCValidationError, struct.error, ValueError, EOFError) as err:
+            msg = (
+                f"Cannot read {self.path}: the MCAP file is truncated at byte {self.offset} ({err})"
+            )
+            raise LogReadError(msg, file=self.path, offset=self.offset) from None
+        except Exception as err:
+            if not is_data_error(err):
+                raise
             detail = str(err) or type(err).__name__
-            msg = f"Cannot read {self.path}: the MCAP file is corrupt ({detail})"
-            raise LogReadError(msg, file=self.path) from None
+            msg = (
+                f"Cannot read {self.path}: the MCAP file is corrupt at byte {self.offset} "
+                f"({detail})"
+            )
+            raise LogReadError(
+                msg, file=self.path, offset=self.offset, cause=type(err).__name__
+            ) from err
 
     def _records(self) -> Iterator[Schema | Channel | Chunk | Message]:
         """Schema, Channel, Chunk and loose Message records up to the footer."""
@@ -105,6 +120,7 @@ class McapRecords:
         file.seek(0)
         read_magic(ReadDataStream(file))
         while True:
+            self.offset = file.tell()
             head = file.read(9)
             if len(head) < 9:
                 msg = "it ends before its footer"
@@ -113,10 +129,12 @@ class McapRecords:
             if length > self._limit:
                 err = RecordLengthLimitExceeded(opcode, length, self._limit)
                 msg = (
-                    f"Cannot read {self.path}: {err}; the limit is log.record_size_limit = "
-                    f"{self._limit} bytes"
+                    f"Cannot read {self.path}: the record at byte {self.offset}: {err}; the "
+                    f"limit is log.record_size_limit = {self._limit} bytes"
                 )
-                raise LogReadError(msg, file=self.path, limit=self._limit, length=length)
+                raise LogReadError(
+                    msg, file=self.path, limit=self._limit, length=length, offset=self.offset
+                )
             if opcode not in _PARSED:
                 file.seek(length, 1)
                 continue
@@ -147,15 +165,9 @@ class McapRecords:
             self.wanted[channel.id] = self._topics[channel.topic]
 
     def _chunk_messages(self, chunk: Chunk) -> Released:
-        if chunk.uncompressed_size > self._limit:
-            msg = (
-                f"Cannot read {self.path}: a chunk of {chunk.uncompressed_size} bytes "
-                f"(uncompressed) exceeds the record size limit of {self._limit} bytes "
-                "(log.record_size_limit)"
-            )
-            raise LogReadError(msg, file=self.path, limit=self._limit)
-        stream, length = get_chunk_data_stream(chunk, validate_crc=True)
-        data = stream.read(length)
+        where = f"the chunk at byte {self.offset}"
+        data = chunk_data(chunk, limit=self._limit, path=self.path, where=where)
+        length = len(data)
         out = Released([], [], [])
         wanted = self.wanted
         counts = self.counts

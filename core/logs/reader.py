@@ -16,6 +16,7 @@ import pandas as pd
 from core import table
 from core.errors import LogReadError
 from core.logs._assemble import Assembler
+from core.logs._boundary import guarded, user_data
 from core.logs._convert import convert_batch
 from core.logs._csv import CsvSource
 from core.logs._mcap import McapSource
@@ -104,8 +105,14 @@ class LogReader:
         source = self._source
         time_key = self._spec.time or "log time"
         assembler = Assembler(self._spec, source, self.stats, time_key)
-        for raw in source.batches():
-            frame = assembler.push(convert_batch(raw, self._spec, source, self.stats))
+        path = self.stats.path
+        # Parsing and converting the file's values is the user-data boundary: any failure there
+        # is the file's (a LogReadError naming the place); assembling episodes is our code.
+        for raw in guarded(path, source.batches(), source.position):
+            rows = (int(raw.rows[0]), int(raw.rows[-1])) if len(raw.rows) else (0, 0)
+            with user_data(path, lambda: source.span(*rows)):  # noqa: B023  (called at once)
+                converted = convert_batch(raw, self._spec, source, self.stats)
+            frame = assembler.push(converted)
             if frame is not None:
                 yield frame
         frame = assembler.finish()

@@ -280,12 +280,17 @@ def test_a_truncated_file_is_reported(tmp_path):
         (0, "it is empty"),
     ]:
         path.write_bytes(data[:cut])
-        with raises(path, f"the MCAP file is truncated ({detail})"):
+        at = "0" if cut == 0 else r"\d+"
+        pattern = (
+            rf"^Cannot read {re.escape(str(path))}: the MCAP file is truncated at byte {at} "
+            rf"\({re.escape(detail)}\)$"
+        )
+        with pytest.raises(LogReadError, match=pattern):
             read(path)
     path = json_log(tmp_path, steps(50), name="plain.mcap", compression=CompressionType.NONE)
     path.write_bytes(path.read_bytes()[:300])
     pattern = (
-        rf"^Cannot read {re.escape(str(path))}: the MCAP file is truncated "
+        rf"^Cannot read {re.escape(str(path))}: the MCAP file is truncated at byte \d+ "
         r"\(a CHUNK record needs \d+ bytes, \d+ remain\)$"
     )
     with pytest.raises(LogReadError, match=pattern):
@@ -299,8 +304,8 @@ def test_a_corrupt_chunk_fails_its_crc(tmp_path):
     data[at + 6] = ord("7")
     path.write_bytes(bytes(data))
     pattern = (
-        rf"^Cannot read {re.escape(str(path))}: the MCAP file is corrupt \(crc validation "
-        r"failed in Chunk, expected: \d+, calculated: \d+\)$"
+        rf"^Cannot read {re.escape(str(path))}: the chunk at byte \d+ fails its CRC check "
+        r"\(expected \d+, calculated \d+\)$"
     )
     with pytest.raises(LogReadError, match=pattern):
         read(path)
@@ -310,15 +315,16 @@ def test_a_file_that_is_not_mcap_is_reported(tmp_path):
     path = tmp_path / "log.mcap"
     path.write_bytes(b"x,a,r\n1,0,0\n")
     magic = tuple(b"x,a,r\n1,")
-    with raises(path, f"the MCAP file is corrupt (not a valid MCAP file, invalid magic: {magic})"):
+    detail = f"not a valid MCAP file, invalid magic: {magic}"
+    with raises(path, f"the MCAP file is corrupt at byte 0 ({detail})"):
         read(path)
 
 
 def test_records_over_the_size_limit_are_rejected(tmp_path):
     path = json_log(tmp_path, steps(50))
     pattern = (
-        rf"^Cannot read {re.escape(str(path))}: CHUNK record has length \d+ that exceeds limit "
-        r"400; the limit is log.record_size_limit = 400 bytes$"
+        rf"^Cannot read {re.escape(str(path))}: the record at byte \d+: CHUNK record has length "
+        r"\d+ that exceeds limit 400; the limit is log.record_size_limit = 400 bytes$"
     )
     with pytest.raises(LogReadError, match=pattern):
         read(path, record_size_limit=400)
@@ -328,8 +334,9 @@ def test_a_chunk_that_inflates_past_the_size_limit_is_rejected(tmp_path):
     messages = [("/step", i, {"x": 0, "a": 0, "r": 0, "pad": "0" * 20_000}) for i in range(2)]
     path = json_log(tmp_path, messages)
     pattern = (
-        rf"^Cannot read {re.escape(str(path))}: a chunk of \d+ bytes \(uncompressed\) exceeds "
-        r"the record size limit of 5000 bytes \(log.record_size_limit\)$"
+        rf"^Cannot read {re.escape(str(path))}: the chunk at byte \d+ declares \d+ bytes "
+        r"\(uncompressed\), which exceeds the record size limit of 5000 bytes "
+        r"\(log.record_size_limit\)$"
     )
     with pytest.raises(LogReadError, match=pattern):
         read(path, record_size_limit=5000)
@@ -356,10 +363,11 @@ def test_a_message_on_an_unregistered_channel_is_corrupt(tmp_path):
     writer.add_message(channel_id=7, log_time=2, publish_time=2, data=data)
     writer.finish()
     f.close()
-    message = (
-        "the MCAP file is corrupt (a message refers to channel 7, which has no Channel record)"
+    pattern = (
+        rf"^Cannot read {re.escape(str(path))}: the MCAP file is corrupt at byte \d+ \(a message "
+        r"refers to channel 7, which has no Channel record\)$"
     )
-    with raises(path, message):
+    with pytest.raises(LogReadError, match=pattern):
         read(path)
 
 
@@ -462,8 +470,8 @@ def test_a_record_running_past_its_chunk_is_corrupt(tmp_path):
     data[record + 1 : record + 9] = (10_000).to_bytes(8, "little")
     path.write_bytes(bytes(data))
     pattern = (
-        rf"^Cannot read {re.escape(str(path))}: the MCAP file is corrupt \(a record in a chunk "
-        r"runs past the chunk's end \(\d+ > \d+ bytes\)\)$"
+        rf"^Cannot read {re.escape(str(path))}: the MCAP file is corrupt at byte \d+ \(a record "
+        r"in a chunk runs past the chunk's end \(\d+ > \d+ bytes\)\)$"
     )
     with pytest.raises(LogReadError, match=pattern):
         read(path)
