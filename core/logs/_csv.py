@@ -8,7 +8,6 @@ by block and never held whole.
 from __future__ import annotations
 
 import csv
-import io
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
@@ -19,6 +18,7 @@ import pyarrow.csv as pacsv
 
 from core.errors import LogReadError
 from core.logs._convert import RawBatch
+from core.logs._csv_scan import find_bad_line, find_ragged_row, header_line, line_too_long
 from core.logs._file import FileSource
 from core.logs._values import FALSE, TRUE
 from core.logs.stats import LogStats
@@ -97,11 +97,29 @@ class CsvSource(FileSource):
                     # read the rest as text so the conversion step can say which and where.
                     typed = False
                     continue
-                # pyarrow parses a block at a time: the bad line is somewhere after the rows
-                # already delivered, and its text is in pyarrow's message.
-                after = f" after data row {next_row - 1}" if next_row > 1 else ""
-                msg = f"Cannot read {self.path}: malformed CSV{after}: {err}"
-                raise LogReadError(msg, file=self.path, row=next_row) from None
+                raise self._malformed(err, next_row) from None
+
+    def _malformed(self, err: pa.ArrowInvalid, next_row: int) -> LogReadError:
+        """The error for a block pyarrow cannot parse, naming the line where it can."""
+        text = str(err)
+        path = Path(self.path)
+        found: LogReadError | None = None
+        if "UTF8" in text or "block" in text:
+            # Bad bytes or a line longer than a block: pyarrow does not say where.
+            found = find_bad_line(path, header=self._spec.header, limit=_MAX_BLOCK)
+            if found is None and "block" in text:
+                found = line_too_long(
+                    self.path, f"a line after data row {next_row - 1}", _MAX_BLOCK
+                )
+        elif "columns, got" in text:
+            found = find_ragged_row(path, delimiter=self._spec.delimiter, header=self._spec.header)
+        if found is not None:
+            return found
+        # pyarrow parses a block at a time: the bad line is somewhere after the rows already
+        # delivered, and its text is in pyarrow's message.
+        after = f" after data row {next_row - 1}" if next_row > 1 else ""
+        msg = f"Cannot read {self.path}: malformed CSV{after}: {err}"
+        return LogReadError(msg, file=self.path, row=next_row)
 
     def _numeric_keys(self) -> list[str]:
         spec = self._spec
@@ -162,14 +180,13 @@ class CsvSource(FileSource):
     def _column_names(self, file: IO[bytes]) -> list[str]:
         if not self._spec.header:
             return list(self._spec.columns or [])
-        text = io.TextIOWrapper(file, encoding="utf-8-sig", newline="")
+        # Only the first line is decoded: a bad byte further down is reported with its row.
+        text = header_line(self.path, file.readline(_MAX_BLOCK + 1), _MAX_BLOCK)
         try:
-            line = next(csv.reader(text, delimiter=self._spec.delimiter), None)
-        except (UnicodeDecodeError, csv.Error) as err:
+            line = next(csv.reader([text], delimiter=self._spec.delimiter), None)
+        except csv.Error as err:
             msg = f"Cannot read {self.path}: the header line is not valid CSV text ({err})"
-            raise LogReadError(msg, file=self.path) from None
-        finally:
-            text.detach()
+            raise LogReadError(msg, file=self.path, position="the header line") from None
         if not line:
             msg = f"Cannot read {self.path}: the file is empty (expected a header line)"
             raise LogReadError(msg, file=self.path)

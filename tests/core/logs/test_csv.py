@@ -173,7 +173,7 @@ def test_missing_columns_are_listed_with_the_columns_that_exist(tmp_path):
         ),
         (
             "run,s,u,a,r,done\nA,1,0,0,0,0\nA,1,0,0,0,0,7\n",
-            "malformed CSV: CSV parse error: Expected 6 columns, got 7: A,1,0,0,0,0,7",
+            "data row 2 has 7 fields, expected 6 ('A,1,0,0,0,0,7')",
         ),
     ],
 )
@@ -265,8 +265,31 @@ def test_a_header_that_is_not_text_is_an_error(tmp_path):
     path = tmp_path / "log.csv"
     path.write_bytes(b"\xff\xfes,a,r\n1,0,0\n")
     msg = (
-        f"Cannot read {path}: the header line is not valid CSV text ('utf-8' codec can't decode "
-        "byte 0xff in position 0: invalid start byte)"
+        f"Cannot read {path}: the header line is not valid UTF-8 text (byte 0xff at position 1 "
+        "of the line)"
     )
     with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
         read(path, **SPEC)
+
+
+def test_a_bad_byte_in_a_data_row_names_that_row_not_the_header(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_bytes(b"s,a,r\n1,0,0\n2,\xff0,0\n" + b"3,0,0\n" * 10)
+    detail = "data row 2 is not valid UTF-8 text (byte 0xff at position 3 of the line)"
+    msg = f"Cannot read {path}: {detail}"
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, state=["s"], action="a", reward="r")
+
+
+@pytest.mark.parametrize("row", [1, 3])
+def test_a_10_mb_line_names_the_line_length_limit(tmp_path, row):
+    path = tmp_path / "log.csv"
+    lines = [b"s,a,r"] + [b"1,0,0"] * 4
+    lines[row] = b"1," + b"9" * 10_000_000 + b",0"
+    path.write_bytes(b"\n".join(lines) + b"\n")
+    msg = (
+        f"Cannot read {path}: data row {row} is longer than the line length limit of 2097152 "
+        "bytes (2 MiB); a CSV log needs one step per line"
+    )
+    with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
+        read(path, state=["s"], action="a", reward="r")
