@@ -20,6 +20,7 @@ from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 from core.errors import LogReadError
 from core.logs._boundary import is_data_error
 from core.logs._paths import compile_path, describe_failure, field_names, parse_path
+from core.logs._presence import protobuf_getter
 from core.logs.stats import LogStats
 
 __all__ = ["FIELD_ERRORS", "Decoders", "Topic"]
@@ -49,8 +50,14 @@ class Topic:
         mapping = isinstance(decoded, dict)
         if self.mapping is None:
             self.mapping = mapping
-            self._getters = [compile_path(p, mapping=mapping) for p in self.paths]
-            self._row = _row_getter(self.paths, self._getters, mapping=mapping)
+            # Protobuf fields with presence: unset is missing (None), not the default value.
+            presence = [None if mapping else protobuf_getter(p, decoded) for p in self.paths]
+            self._getters = [
+                g if g is not None else compile_path(p, mapping=mapping)
+                for p, g in zip(self.paths, presence, strict=True)
+            ]
+            plain = all(g is None for g in presence)
+            self._row = _row_getter(self.paths, self._getters, mapping=mapping, plain=plain)
 
     def column(self, j: int, messages: list[Any]) -> list[Any]:
         """Values of key ``j`` over ``messages`` (raises on a missing field)."""
@@ -67,9 +74,9 @@ def _unprepared(message: Any) -> tuple[Any, ...]:
 
 
 def _row_getter(
-    paths: list[str], getters: list[Callable[[Any], Any]], *, mapping: bool
+    paths: list[str], getters: list[Callable[[Any], Any]], *, mapping: bool, plain: bool
 ) -> Callable[[Any], tuple[Any, ...]]:
-    simple = all("[" not in p for p in paths)
+    simple = plain and all("[" not in p for p in paths)
     simple = simple and (not mapping or all("." not in p for p in paths))
     if simple and len(paths) > 1:
         # One C-level call for all keys.
