@@ -25,7 +25,27 @@ from service.upload import Upload, receive_upload
 __all__ = ["accept_dataset"]
 
 
-def _log_spec(upload: Upload) -> LogSpec:
+def _capped(spec: LogSpec, cap: int) -> LogSpec:
+    """``spec`` with its record size limit at most the server's ``cap`` (MCAP logs only).
+
+    The limit bounds what one record or decompressed chunk may cost the server, so a client may
+    lower it but not raise it; left unset, it becomes the cap.
+    """
+    limit = getattr(spec, "record_size_limit", None)
+    if spec.format != "mcap" or limit is None:
+        return spec
+    if "record_size_limit" not in spec.model_fields_set:
+        return spec.model_copy(update={"record_size_limit": min(limit, cap)})
+    if limit > cap:
+        msg = (
+            f"log.record_size_limit = {limit} bytes exceeds this server's limit of {cap} bytes "
+            "(SIGMAQ_MAX_RECORD_BYTES); ask for at most that, or leave it unset"
+        )
+        raise SpecError(msg, field="record_size_limit", limit=cap, found=limit)
+    return spec
+
+
+def _log_spec(upload: Upload, cap: int) -> LogSpec:
     if not upload.has_file:
         msg = "the form has no 'file' part; send the log as a file part named 'file'"
         raise UnprocessableRequest(msg)
@@ -39,11 +59,12 @@ def _log_spec(upload: Upload) -> LogSpec:
         msg = f"spec is not valid JSON: {err.msg} at line {err.lineno}, column {err.colno}"
         raise SpecError(msg) from None
     try:
-        return LogSpec.model_validate(data)
+        spec = LogSpec.model_validate(data)
     except ValidationError as err:
         problems = format_validation_error(err, LogSpec)
         msg = "invalid log spec: " + "; ".join(problems)
         raise SpecError(msg, problems=problems) from None
+    return _capped(spec, cap)
 
 
 async def accept_dataset(
@@ -69,7 +90,7 @@ async def accept_dataset(
     try:
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
-            spec = _log_spec(upload)
+            spec = _log_spec(upload, settings.max_record_bytes)
         document = {
             "spec": spec.model_dump(mode="json"),
             "size_bytes": upload.size,

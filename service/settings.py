@@ -52,6 +52,14 @@ class Settings(BaseSettings):
         gt=0,
         description="Largest log file accepted by POST /v1/datasets, in bytes.",
     )
+    max_record_bytes: int = Field(
+        default=64 * _MIB,
+        gt=0,
+        description=(
+            "Largest MCAP record or decompressed chunk an upload may hold, in bytes; a log "
+            "spec's record_size_limit may only lower it."
+        ),
+    )
     max_cells: int = Field(
         default=1_000_000, gt=0, description="Largest grid (number of cells) a model may have."
     )
