@@ -8,6 +8,8 @@ the getters, built from its first decoded message (dicts for JSON, objects other
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import operator
 from collections.abc import Callable
@@ -164,10 +166,13 @@ class Decoders:
         if channel.message_encoding == "json":
             return json.loads
         try:
-            for factory in (self._protobuf, self._ros2):
-                decoder = factory.decoder_for(channel.message_encoding, schema)
-                if decoder is not None:
-                    return decoder
+            # The ROS 2 parser prints its own copy of a schema error to stderr; the error
+            # raised here carries it, so the CLI's one-line message stays one line.
+            with contextlib.redirect_stderr(io.StringIO()):
+                for factory in (self._protobuf, self._ros2):
+                    decoder = factory.decoder_for(channel.message_encoding, schema)
+                    if decoder is not None:
+                        return decoder
         except Exception as err:
             # Schema parsers raise anything (InvalidResourceName, DecodeError, ...).
             if not is_data_error(err):
