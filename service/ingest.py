@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import threading
+from typing import Any
 
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
@@ -23,6 +25,19 @@ from service.tasks import ingest_dataset
 from service.upload import Upload, receive_upload
 
 __all__ = ["accept_dataset"]
+
+# Inline parses run in the request thread pool (40 threads): without a bound, N concurrent
+# uploads cost N times a parse's memory in the server process (each up to about twice the
+# record cap). Two at a time keeps the server under its 500 MB target (bench/bombs.py); the
+# others wait for a slot.
+_INLINE_PARSES = threading.BoundedSemaphore(2)
+
+
+def _parse_inline(
+    context: WorkerContext, dataset_id: str, document: dict[str, Any]
+) -> dict[str, Any]:
+    with _INLINE_PARSES:
+        return ingest_dataset(context, dataset_id, document, None)
 
 
 def _capped(spec: LogSpec, cap: int) -> LogSpec:
@@ -96,7 +111,7 @@ async def accept_dataset(
             "size_bytes": upload.size,
         }
         if upload.size <= settings.inline_bytes:
-            summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
+            summary = await run_in_threadpool(_parse_inline, context, dataset_id, document)
             return catalog.create_ready(
                 store, "dataset", dataset_id, parent_id=None, request=document, summary=summary
             )

@@ -24,7 +24,7 @@ __all__ = ["chunk_data"]
 _PIECE = 1 << 20
 
 
-def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes:
+def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes | bytearray:
     """The uncompressed records of ``chunk``, checked against its size and CRC.
 
     Args:
@@ -44,6 +44,7 @@ def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes:
             f"exceeds the record size limit of {limit} bytes (log.record_size_limit)"
         )
         raise LogReadError(msg, file=path, limit=limit, length=declared, position=where)
+    data: bytes | bytearray
     if chunk.compression == "zstd":
         data = _zstd(chunk.data, declared)
     elif chunk.compression == "lz4":
@@ -56,9 +57,13 @@ def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes:
             "'zstd', 'lz4' or none"
         )
         raise LogReadError(msg, file=path, position=where, compression=chunk.compression)
-    if len(data) != declared:
-        more = "more" if len(data) > declared else "fewer"
-        found = f"{len(data)}" if len(data) <= declared else f"over {declared}"
+    size = len(data)
+    if size != declared:
+        # The error's traceback keeps this frame alive while the service answers: free the
+        # buffer first, or concurrent refusals each hold a chunk's worth of memory.
+        del data
+        more = "more" if size > declared else "fewer"
+        found = f"{size}" if size <= declared else f"over {declared}"
         msg = (
             f"Cannot read {path}: {where} inflates to {more} bytes than the {declared} it "
             f"declares ({found} bytes); the file is corrupt or a decompression bomb"
@@ -67,6 +72,7 @@ def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes:
     if chunk.uncompressed_crc != 0:
         crc = zlib.crc32(data)
         if crc != chunk.uncompressed_crc:
+            del data
             msg = (
                 f"Cannot read {path}: {where} fails its CRC check (expected "
                 f"{chunk.uncompressed_crc}, calculated {crc})"
@@ -75,19 +81,22 @@ def chunk_data(chunk: Chunk, *, limit: int, path: str, where: str) -> bytes:
     return data
 
 
-def _zstd(data: bytes, declared: int) -> bytes:
+def _zstd(data: bytes, declared: int) -> bytearray:
     """At most ``declared + 1`` bytes of the zstd frames in ``data``."""
-    pieces: list[bytes] = []
+    # One buffer of the declared size, filled in place: joining pieces would hold it twice.
+    out = bytearray(declared + 1)
+    view = memoryview(out)
     have = 0
     # The stream reader inflates on demand and ignores the frame's content size.
     with zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True) as reader:
         while have <= declared:
-            piece = reader.read(min(_PIECE, declared + 1 - have))
-            if not piece:
+            n = reader.readinto(view[have : have + min(_PIECE, declared + 1 - have)])
+            if not n:
                 break
-            pieces.append(piece)
-            have += len(piece)
-    return b"".join(pieces)
+            have += n
+    view.release()
+    del out[have:]
+    return out
 
 
 def _lz4(data: bytes, declared: int) -> bytes:

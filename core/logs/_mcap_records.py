@@ -168,6 +168,8 @@ class McapRecords:
         where = f"the chunk at byte {self.offset}"
         data = chunk_data(chunk, limit=self._limit, path=self.path, where=where)
         length = len(data)
+        # Payloads are copied out as bytes (the decoders want bytes, data may be a bytearray).
+        view = memoryview(data)
         out = Released([], [], [])
         wanted = self.wanted
         counts = self.counts
@@ -198,7 +200,7 @@ class McapRecords:
                 if channel_id in wanted:
                     add_time(log_time)
                     add_channel(channel_id)
-                    add_payload(data[body + _MESSAGE_DATA_OFFSET : pos])
+                    add_payload(bytes(view[body + _MESSAGE_DATA_OFFSET : pos]))
                     counts[channel_id] += 1
                 else:
                     self._count_message(channel_id)
