@@ -84,36 +84,37 @@ def main() -> int:
         "lz4 1.5 GiB, declares 1000 B": lz4_bomb(total=3 * GIB // 2),
     }
     print(f"# built in {time.perf_counter() - start:.1f} s")
-    with tempfile.TemporaryDirectory() as tmp, running_server(
-        Path(tmp) / "data", log_path=Path(tmp) / "server.log"
-    ) as server:
-        with server.client(timeout=120.0) as client:
-            baseline = psutil.Process(server.process.pid).memory_info().rss
-            print(f"server RSS before: {baseline / MB:.0f} MB")
-            print("| bomb | on disk | sent | status | time to refusal | server peak RSS |")
-            print("|---|---|---|---|---|---|")
-            for label, content in bombs.items():
-                for copies in (1, 2, 4):
-                    sampler = Sampler(server.process.pid)
-                    sampler.start()
-                    results: list[tuple[int, float, str]] = []
-                    threads = [
-                        threading.Thread(target=post, args=(client, "bomb.mcap", content, results))
-                        for _ in range(copies)
-                    ]
-                    for thread in threads:
-                        thread.start()
-                    for thread in threads:
-                        thread.join()
-                    sampler.stop()
-                    statuses = "/".join(str(r[0]) for r in results)
-                    slowest = max(r[1] for r in results)
-                    print(
-                        f"| {label} | {len(content) / 1000:.0f} KB | {copies} at once | "
-                        f"{statuses} | {slowest:.2f} s | {sampler.peak_server / MB:.0f} MB "
-                        f"(tree {sampler.peak_tree / MB:.0f} MB) |"
-                    )
-            print(f"message: {results[0][2]}")
+    with (
+        tempfile.TemporaryDirectory() as tmp,
+        running_server(Path(tmp) / "data", log_path=Path(tmp) / "server.log") as server,
+        server.client(timeout=120.0) as client,
+    ):
+        baseline = psutil.Process(server.process.pid).memory_info().rss
+        print(f"server RSS before: {baseline / MB:.0f} MB")
+        print("| bomb | on disk | sent | status | time to refusal | server peak RSS |")
+        print("|---|---|---|---|---|---|")
+        for label, content in bombs.items():
+            for copies in (1, 2, 4):
+                sampler = Sampler(server.process.pid)
+                sampler.start()
+                results: list[tuple[int, float, str]] = []
+                threads = [
+                    threading.Thread(target=post, args=(client, "bomb.mcap", content, results))
+                    for _ in range(copies)
+                ]
+                for thread in threads:
+                    thread.start()
+                for thread in threads:
+                    thread.join()
+                sampler.stop()
+                statuses = "/".join(str(r[0]) for r in results)
+                slowest = max(r[1] for r in results)
+                print(
+                    f"| {label} | {len(content) / 1000:.0f} KB | {copies} at once | "
+                    f"{statuses} | {slowest:.2f} s | {sampler.peak_server / MB:.0f} MB "
+                    f"(tree {sampler.peak_tree / MB:.0f} MB) |"
+                )
+        print(f"message: {results[0][2]}")
     return 0
 
 

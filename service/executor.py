@@ -21,6 +21,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Literal, Protocol
 
 from service.errors import problem
+from service.ingest_limits import mark_job_worker
 from service.job_context import WorkerContext, cancelled
 from service.store import JobRow, Store
 from service.worker import run_job
@@ -64,7 +65,9 @@ class PoolJobExecutor:
         # spawn, not fork: the server process has threads (event loop, thread pool), and a
         # forked child could inherit a lock held by one of them.
         return ProcessPoolExecutor(
-            max_workers=self._workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self._workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=mark_job_worker,
         )
 
     def submit(self, job_id: str) -> None:

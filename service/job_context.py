@@ -42,6 +42,8 @@ class WorkerContext:
         chunk_rows: Rows per chunk when reading and fitting logs.
         max_cells: Largest grid (number of cells) a model may have.
         progress_interval: Seconds between progress writes (and cancellation checks).
+        ingest_memory_bytes: Address space an ingest job may add to its worker process.
+        ingest_seconds: Wall-clock limit of parsing one upload.
     """
 
     db_path: Path
@@ -49,6 +51,8 @@ class WorkerContext:
     chunk_rows: int
     max_cells: int
     progress_interval: float = 0.2
+    ingest_memory_bytes: int | None = None
+    ingest_seconds: float | None = None
 
 
 class ProgressReporter:

@@ -68,6 +68,8 @@ def create_app(settings: Settings) -> FastAPI:
         data_dir=settings.data_dir,
         chunk_rows=settings.chunk_rows,
         max_cells=settings.max_cells,
+        ingest_memory_bytes=settings.ingest_memory_bytes,
+        ingest_seconds=settings.ingest_seconds,
     )
     executor = make_executor(context, settings.executor, settings.workers)
 

@@ -60,6 +60,19 @@ class Settings(BaseSettings):
             "spec's record_size_limit may only lower it."
         ),
     )
+    ingest_memory_bytes: int = Field(
+        default=1024 * _MIB,
+        gt=0,
+        description=(
+            "Address space an ingest job may add to its worker process while it parses an "
+            "upload, in bytes (RLIMIT_AS); beyond it the upload fails with a 422."
+        ),
+    )
+    ingest_seconds: float = Field(
+        default=600.0,
+        gt=0,
+        description="Wall-clock limit of parsing one upload, in seconds (a 422 beyond it).",
+    )
     max_cells: int = Field(
         default=1_000_000, gt=0, description="Largest grid (number of cells) a model may have."
     )

@@ -28,6 +28,7 @@ from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.errors import NotFound
+from service.ingest_limits import ingest_limits
 from service.job_context import ProgressReporter, WorkerContext
 from service.resources import TARGET_KIND
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
@@ -81,11 +82,13 @@ def ingest_dataset(
     spec = LogSpec.model_validate(request["spec"])
     stats = LogStats()
     source = directory / SOURCE
-    with atomic_path(directory / TABLE) as tmp:
+    limits = ingest_limits(context.ingest_memory_bytes, context.ingest_seconds, file=_UPLOAD)
+    with atomic_path(directory / TABLE) as tmp, limits as check:
         writer: pq.ParquetWriter | None = None
         try:
             chunks = read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
             for k, chunk in enumerate(chunks, start=1):
+                check()
                 batch = pa.Table.from_pandas(chunk, preserve_index=False)
                 if writer is None:
                     writer = pq.ParquetWriter(tmp, batch.schema)

@@ -85,10 +85,13 @@ def test_a_mutated_file_is_a_log_read_error_or_a_valid_table(kind, ops, tmp_path
     data, spec = _seed(kind)
     path = tmp_path / ("log.csv" if kind == "csv" else "log.mcap")
     path.write_bytes(_mutate(data, ops))
+    message = None
     try:
         frames = list(read_log(path, spec, chunk_rows=3))
     except LogReadError as err:
-        assert err.message.startswith(f"Cannot read {path}: ")
+        message = err.message
+    if message is not None:
+        assert message.startswith(f"Cannot read {path}: ")
         return
     frame = pd.concat(frames, ignore_index=True)
     assert list(frame.columns) == table.canonical_columns(spec.state)
