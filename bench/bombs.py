@@ -5,8 +5,10 @@ up to 8 MiB parsed in the request). The bombs of issue 12, item 5, built in memo
 ``tests/broken_files.py``: an MCAP file whose zstd chunk declares 1,000 bytes and inflates to
 2 GiB (the frame carries its true content size), the same declaring 60 MiB (under the cap, so
 the reader inflates up to the cap before refusing), and an lz4 chunk of 1.5 GiB of zeros.
-Each is sent alone, then two and four at once. A sampler thread reads the RSS of the server process
-and its job workers (psutil, every 20 ms). Targets: 422 within 5 s, server peak ≤ 500 MB.
+Each is sent alone, then two and four at once; last, an lz4 bomb of 3 GiB (13 MB on disk,
+over the inline size) goes through an ingest job, twice (the first job starts the pool's
+worker process). A sampler thread reads the RSS of the server process and its job workers
+(psutil, every 20 ms). Targets: 422 within 5 s, server peak ≤ 500 MB.
 Run from the repository root:
 
     .venv/bin/python bench/bombs.py
@@ -75,6 +77,33 @@ def post(client, name: str, content: bytes, out: list[tuple[int, float, str]]) -
     out.append((response.status_code, time.perf_counter() - start, detail))
 
 
+def job_bomb(client, pid: int, when: str) -> None:
+    """An lz4 bomb over the inline size (8 MiB on disk): parsed as an ingest job."""
+    content = lz4_bomb(total=3 * GIB)
+    sampler = Sampler(pid)
+    sampler.start()
+    start = time.perf_counter()
+    response = client.post(
+        "/v1/datasets",
+        files={"file": ("bomb.mcap", content, "application/octet-stream")},
+        data={"spec": json.dumps(MCAP_SPEC)},
+    )
+    job = response.json()
+    while job.get("status") not in ("failed", "succeeded", "cancelled"):
+        time.sleep(0.05)
+        job = client.get(f"/v1/jobs/{response.json()['job_id']}").json()
+    elapsed = time.perf_counter() - start
+    sampler.stop()
+    worker = sampler.peak_tree - sampler.peak_server
+    print(
+        f"job ({when}): lz4 3 GiB, declares 1000 B, {len(content) / MB:.1f} MB on disk: "
+        f"{response.status_code} then job {job['status']} "
+        f"({job['error']['status'] if job.get('error') else '-'}) after {elapsed:.2f} s; "
+        f"server peak {sampler.peak_server / MB:.0f} MB, tree peak {sampler.peak_tree / MB:.0f} MB "
+        f"(workers ≈ {worker / MB:.0f} MB)"
+    )
+
+
 def main() -> int:
     print(f"# bombs: load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     start = time.perf_counter()
@@ -115,6 +144,8 @@ def main() -> int:
                     f"(tree {sampler.peak_tree / MB:.0f} MB) |"
                 )
         print(f"message: {results[0][2]}")
+        for when in ("cold worker", "warm worker"):
+            job_bomb(client, server.process.pid, when)
     return 0
 
 
