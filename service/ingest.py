@@ -16,6 +16,7 @@ from core.spec import LogSpec, format_validation_error
 from service import catalog
 from service.artifacts import SOURCE, resource_dir
 from service.atomic import atomic_path
+from service.documents import DatasetRequest
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
 from service.job_context import WorkerContext
@@ -34,7 +35,7 @@ _INLINE_PARSES = threading.BoundedSemaphore(2)
 
 
 def _parse_inline(
-    context: WorkerContext, dataset_id: str, document: dict[str, Any]
+    context: WorkerContext, dataset_id: str, document: DatasetRequest
 ) -> dict[str, Any]:
     with _INLINE_PARSES:
         return ingest_dataset(context, dataset_id, document, None)
@@ -106,14 +107,16 @@ async def accept_dataset(
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             spec = _log_spec(upload, settings.max_record_bytes)
-        document = {
-            "spec": spec.model_dump(mode="json"),
-            "size_bytes": upload.size,
-        }
+        document = DatasetRequest(spec=spec, size_bytes=upload.size)
         if upload.size <= settings.inline_bytes:
             summary = await run_in_threadpool(_parse_inline, context, dataset_id, document)
             return catalog.create_ready(
-                store, "dataset", dataset_id, parent_id=None, request=document, summary=summary
+                store,
+                "dataset",
+                dataset_id,
+                parent_id=None,
+                request=document.stored(),
+                summary=summary,
             )
     except BaseException:
         shutil.rmtree(directory, ignore_errors=True)
@@ -125,5 +128,5 @@ async def accept_dataset(
         dataset_id,
         job_kind="ingest",
         parent_id=None,
-        request=document,
+        request=document.stored(),
     )
