@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import threading
+from typing import Any
 
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
@@ -25,8 +27,41 @@ from service.upload import Upload, receive_upload
 
 __all__ = ["accept_dataset"]
 
+# Inline parses run in the request thread pool (40 threads): without a bound, N concurrent
+# uploads cost N times a parse's memory in the server process (each up to about twice the
+# record cap). Two at a time keeps the server under its 500 MB target (bench/bombs.py); the
+# others wait for a slot.
+_INLINE_PARSES = threading.BoundedSemaphore(2)
 
-def _log_spec(upload: Upload) -> LogSpec:
+
+def _parse_inline(
+    context: WorkerContext, dataset_id: str, document: DatasetRequest
+) -> dict[str, Any]:
+    with _INLINE_PARSES:
+        return ingest_dataset(context, dataset_id, document, None)
+
+
+def _capped(spec: LogSpec, cap: int) -> LogSpec:
+    """``spec`` with its record size limit at most the server's ``cap`` (MCAP logs only).
+
+    The limit bounds what one record or decompressed chunk may cost the server, so a client may
+    lower it but not raise it; left unset, it becomes the cap.
+    """
+    limit = getattr(spec, "record_size_limit", None)
+    if spec.format != "mcap" or limit is None:
+        return spec
+    if "record_size_limit" not in spec.model_fields_set:
+        return spec.model_copy(update={"record_size_limit": min(limit, cap)})
+    if limit > cap:
+        msg = (
+            f"log.record_size_limit = {limit} bytes exceeds this server's limit of {cap} bytes "
+            "(SIGMAQ_MAX_RECORD_BYTES); ask for at most that, or leave it unset"
+        )
+        raise SpecError(msg, field="record_size_limit", limit=cap, found=limit)
+    return spec
+
+
+def _log_spec(upload: Upload, cap: int) -> LogSpec:
     if not upload.has_file:
         msg = "the form has no 'file' part; send the log as a file part named 'file'"
         raise UnprocessableRequest(msg)
@@ -40,11 +75,12 @@ def _log_spec(upload: Upload) -> LogSpec:
         msg = f"spec is not valid JSON: {err.msg} at line {err.lineno}, column {err.colno}"
         raise SpecError(msg) from None
     try:
-        return LogSpec.model_validate(data)
+        spec = LogSpec.model_validate(data)
     except ValidationError as err:
         problems = format_validation_error(err, LogSpec)
         msg = "invalid log spec: " + "; ".join(problems)
         raise SpecError(msg, problems=problems) from None
+    return _capped(spec, cap)
 
 
 async def accept_dataset(
@@ -70,10 +106,10 @@ async def accept_dataset(
     try:
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
-            spec = _log_spec(upload)
+            spec = _log_spec(upload, settings.max_record_bytes)
         document = DatasetRequest(spec=spec, size_bytes=upload.size)
         if upload.size <= settings.inline_bytes:
-            summary = await run_in_threadpool(ingest_dataset, context, dataset_id, document, None)
+            summary = await run_in_threadpool(_parse_inline, context, dataset_id, document)
             return catalog.create_ready(
                 store,
                 "dataset",

@@ -8,25 +8,25 @@ the getters, built from its first decoded message (dicts for JSON, objects other
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import operator
-import struct
 from collections.abc import Callable
 from typing import Any
 
-from google.protobuf.message import DecodeError
-from mcap.exceptions import McapError
 from mcap.records import Channel, Schema
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 
 from core.errors import LogReadError
+from core.logs._boundary import is_data_error
 from core.logs._paths import compile_path, describe_failure, field_names, parse_path
+from core.logs._presence import protobuf_getter
 from core.logs.stats import LogStats
 
 __all__ = ["FIELD_ERRORS", "Decoders", "Topic"]
 
-DECODE_ERRORS = (ValueError, DecodeError, McapError, struct.error, IndexError)
 FIELD_ERRORS = (AttributeError, KeyError, IndexError, TypeError)
 
 
@@ -52,8 +52,14 @@ class Topic:
         mapping = isinstance(decoded, dict)
         if self.mapping is None:
             self.mapping = mapping
-            self._getters = [compile_path(p, mapping=mapping) for p in self.paths]
-            self._row = _row_getter(self.paths, self._getters, mapping=mapping)
+            # Protobuf fields with presence: unset is missing (None), not the default value.
+            presence = [None if mapping else protobuf_getter(p, decoded) for p in self.paths]
+            self._getters = [
+                g if g is not None else compile_path(p, mapping=mapping)
+                for p, g in zip(self.paths, presence, strict=True)
+            ]
+            plain = all(g is None for g in presence)
+            self._row = _row_getter(self.paths, self._getters, mapping=mapping, plain=plain)
 
     def column(self, j: int, messages: list[Any]) -> list[Any]:
         """Values of key ``j`` over ``messages`` (raises on a missing field)."""
@@ -70,9 +76,9 @@ def _unprepared(message: Any) -> tuple[Any, ...]:
 
 
 def _row_getter(
-    paths: list[str], getters: list[Callable[[Any], Any]], *, mapping: bool
+    paths: list[str], getters: list[Callable[[Any], Any]], *, mapping: bool, plain: bool
 ) -> Callable[[Any], tuple[Any, ...]]:
-    simple = all("[" not in p for p in paths)
+    simple = plain and all("[" not in p for p in paths)
     simple = simple and (not mapping or all("." not in p for p in paths))
     if simple and len(paths) > 1:
         # One C-level call for all keys.
@@ -114,15 +120,21 @@ class Decoders:
         if decoder is None:
             decoder = self._decoder_for(self._channels[channel_id])
             self._decoders[channel_id] = decoder
+        # Any failure of a decoder on a payload is the payload's fault (the user-data boundary,
+        # core/logs/_boundary.py): the decoders' own exception classes are not a stable list.
         try:
             decoded = list(map(decoder, payloads))
-        except DECODE_ERRORS as group_error:
+        except Exception as group_error:
+            if not is_data_error(group_error):
+                raise
             for i, payload in enumerate(payloads):
                 try:
                     decoder(payload)
-                except DECODE_ERRORS as err:
-                    raise self._decode_error(topic, channel_id, first + i, err) from None
-            raise self._decode_error(topic, channel_id, first, group_error) from None
+                except Exception as err:
+                    if not is_data_error(err):
+                        raise
+                    raise self._decode_error(topic, channel_id, first + i, err) from err
+            raise self._decode_error(topic, channel_id, first, group_error) from group_error
         if decoded:
             self._check_kind(topic, decoded[0])
         return decoded
@@ -133,7 +145,7 @@ class Decoders:
         encoding = self._channels[channel_id].message_encoding
         msg = (
             f"Cannot read {self.path}: message {number} on topic {topic.name!r} "
-            f"cannot be decoded as {encoding}: {err}"
+            f"cannot be decoded as {encoding}: {str(err) or type(err).__name__}"
         )
         return LogReadError(msg, file=self.path, topic=topic.name, message_index=number)
 
@@ -154,16 +166,25 @@ class Decoders:
         if channel.message_encoding == "json":
             return json.loads
         try:
-            for factory in (self._protobuf, self._ros2):
-                decoder = factory.decoder_for(channel.message_encoding, schema)
-                if decoder is not None:
-                    return decoder
-        except (McapError, ValueError, TypeError, DecodeError) as err:
+            # The ROS 2 parser prints its own copy of a schema error to stderr; the error
+            # raised here carries it, so the CLI's one-line message stays one line.
+            with contextlib.redirect_stderr(io.StringIO()):
+                for factory in (self._protobuf, self._ros2):
+                    decoder = factory.decoder_for(channel.message_encoding, schema)
+                    if decoder is not None:
+                        return decoder
+        except Exception as err:
+            # Schema parsers raise anything (InvalidResourceName, DecodeError, ...).
+            if not is_data_error(err):
+                raise
+            detail = str(err) or type(err).__name__
             msg = (
                 f"Cannot read {self.path}: the schema of topic {channel.topic!r} cannot be "
-                f"used: {err}"
+                f"used: {detail}"
             )
-            raise LogReadError(msg, file=self.path, topic=channel.topic) from None
+            raise LogReadError(
+                msg, file=self.path, topic=channel.topic, cause=type(err).__name__
+            ) from err
         schema_encoding = schema.encoding if schema is not None else "none"
         msg = (
             f"Cannot read {self.path}: topic {channel.topic!r} has message encoding "

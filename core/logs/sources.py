@@ -37,6 +37,14 @@ class LogSource(Locator, Protocol):
         """The file's rows (CSV rows, MCAP step messages) in batches; may be called once."""
         ...
 
+    def position(self) -> str:
+        """Where the reading is ("a line after data row 7", "the record at byte 4096")."""
+        ...
+
+    def span(self, first: int, last: int) -> str:
+        """A range of rows or messages, for errors of the conversion step."""
+        ...
+
 
 class SourceFactory(Protocol):
     """Opens a log: ``factory(path, spec, chunk_rows, stats)``, a :class:`LogSource`."""
