@@ -49,14 +49,12 @@ _ENV.filters["signed"] = _signed
 
 
 def _headline(solution: Solution) -> dict[str, Any]:
-    """What the page says first about ``solution``: the improvement block or today's fields."""
+    """What the page says first about ``solution``: its improvement block (the verdict)."""
     s = solution.summary
-    codes = {w.code for w in solution.warnings}
     return {
         "solution": solution,
         "summary": s,
         "improvement": improvement_of(solution),
-        "better": "no-gain" not in codes and "contradicted" not in codes,
         "guarantee": s.evaluation == "full",
     }
 

@@ -1,9 +1,7 @@
 """The one place that reads a solution's improvement block (verdict, ΔV and its uncertainty).
 
-Decision: the block is optional. Reports written before it existed have none, and then the
-page's headline falls back to today's fields (solved against behaviour, the ``no-gain``
-warning). Every other module asks :func:`improvement_of` only, so adapting to the block's final
-shape is a change here.
+Every report of version 2 has the block (core.report.ImprovementInfo); the page's verdict
+is read from it alone. Only this module knows its shape.
 """
 
 from __future__ import annotations
