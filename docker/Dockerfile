@@ -1,24 +1,62 @@
 # SigmaQ service image.
 #
-# Build from the repository root (the context must contain pyproject.toml, README.md, core/
-# and service/; the root .dockerignore keeps everything else out):
+# The supported way to build it, with no image registry and no network inside the build, is
+# `make image` (docker/build.sh): it debootstraps a Debian base image, fills the wheelhouse
+# docker/wheels/ on the host and builds this file on that base. By hand, from the repository
+# root (the context must contain pyproject.toml, README.md, core/, service/ and docker/wheels/;
+# the root .dockerignore keeps everything else out):
 #
-#     docker build -f docker/Dockerfile -t sigmaq .
+#     docker build -f docker/Dockerfile --build-arg BASE_IMAGE=sigmaq-base:local -t sigmaq .
+#
+# BASE_IMAGE is any image with python3 (>= 3.11) and its venv module; the default is the
+# official slim Python image, for hosts that reach a registry. When docker/wheels/ holds wheels
+# the package and its dependencies come from there only (pip --no-index); when it holds none
+# they come from the package index.
 #
 # Run. API keys are REQUIRED: with no key configured the service refuses to bind anywhere but
 # loopback, and this image binds 0.0.0.0 (see CMD). Keys come from the environment only:
 #
-#     docker run -p 8000:8000 -e SIGMAQ_API_KEYS=change-me -v sigmaq-data:/data sigmaq
+#     docker run -p 127.0.0.1:8000:8000 -e SIGMAQ_API_KEYS=change-me -v sigmaq-data:/data sigmaq
 #
 # Every other setting is a SIGMAQ_ environment variable too (service/settings.py); the CMD
 # flags below override the matching variables.
 
-FROM python:3.11-slim-bookworm
+ARG BASE_IMAGE=python:3.11-slim-bookworm
+
+# Stage 1 installs into a virtual environment; only that environment reaches the final image,
+# so the wheelhouse and the sources add nothing to its size.
+FROM ${BASE_IMAGE} AS install
+
+ENV PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /tmp/sigmaq-src
+COPY pyproject.toml README.md ./
+COPY core ./core
+COPY service ./service
+COPY docker/wheels /tmp/wheels
+# The sigmaq wheel is named by its path, so pip takes its dependencies from the wheelhouse too.
+# The running service installs nothing and runs no test suite: pip and the test suites of
+# numpy, scipy, pandas and pyarrow (about 100 MB) stay out of the image.
+RUN python3 -m venv /opt/sigmaq \
+    && set -- /tmp/wheels/sigmaq-*.whl \
+    && if [ -e "$1" ]; then \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels "$1"; \
+    else \
+        /opt/sigmaq/bin/pip install --no-cache-dir .; \
+    fi \
+    && /opt/sigmaq/bin/sigmaq --help > /dev/null \
+    && /opt/sigmaq/bin/pip uninstall --yes --quiet pip \
+    && find /opt/sigmaq/lib/python3*/site-packages/numpy /opt/sigmaq/lib/python3*/site-packages/scipy \
+        /opt/sigmaq/lib/python3*/site-packages/pandas /opt/sigmaq/lib/python3*/site-packages/pyarrow \
+        -depth -type d -name tests -exec rm -rf {} +
+
+FROM ${BASE_IMAGE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    LANG=C.UTF-8 \
+    PATH=/opt/sigmaq/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 
 # An unprivileged user that owns nothing but the data directory.
 RUN groupadd --system --gid 10001 sigmaq \
@@ -27,14 +65,7 @@ RUN groupadd --system --gid 10001 sigmaq \
     && mkdir -p /data \
     && chown 10001:10001 /data
 
-# Install the package with its runtime dependencies only (no [test] extra), then drop the
-# sources: the installed copy in site-packages is what runs.
-WORKDIR /tmp/sigmaq-src
-COPY pyproject.toml README.md ./
-COPY core ./core
-COPY service ./service
-RUN pip install --no-cache-dir . \
-    && rm -rf /tmp/sigmaq-src
+COPY --from=install /opt/sigmaq /opt/sigmaq
 
 # Metadata (SQLite, WAL) and artifacts live here; mount a named volume so that a restart or
 # an image upgrade keeps every acknowledged dataset, model and policy.
@@ -44,8 +75,8 @@ WORKDIR /data
 USER 10001:10001
 EXPOSE 8000
 
-# /healthz needs no API key. The slim image has no curl, so use the interpreter it has; the
-# port is the one CMD binds.
+# /healthz needs no API key. Neither base has curl, so use the interpreter; the port is the
+# one CMD binds.
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
     CMD ["python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=4)"]
 

@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# Build the SigmaQ image the way an air-gapped plant does: no image registry, and no network
+# inside `docker build`.
+#
+#     docker/build.sh [--offline] [TAG]        (TAG defaults to sigmaq:latest; `make image`)
+#
+# 1. Base image: SIGMAQ_BASE_IMAGE (default sigmaq-base:local). When that default is missing it
+#    is made from Debian's packages: `debootstrap --variant=minbase` of the host's release with
+#    python3 and python3-venv, trimmed, then `docker import`. It is kept between builds (remove
+#    it with `docker rmi sigmaq-base:local` to rebuild it); debootstrap needs root.
+# 2. Wheelhouse: docker/wheels/ gets the sigmaq wheel and a wheel of every runtime dependency,
+#    built by the host's Python, which must have the base's minor version (the wheels are
+#    CPython-version specific). --offline skips this step and uses the wheelhouse as it is,
+#    e.g. one carried over from a connected machine.
+# 3. Image: docker/Dockerfile on that base, installing from the wheelhouse only.
+#
+# Environment: PY (the host Python, default python3), SIGMAQ_BASE_IMAGE, SIGMAQ_SUITE and
+# SIGMAQ_MIRROR (debootstrap's suite and mirror; default the host's release and the first
+# mirror of its apt sources).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+offline=false
+if [[ "${1:-}" == "--offline" ]]; then
+    offline=true
+    shift
+fi
+tag="${1:-sigmaq:latest}"
+py="${PY:-python3}"
+base="${SIGMAQ_BASE_IMAGE:-sigmaq-base:local}"
+wheels=docker/wheels
+
+log() { printf 'build.sh: %s\n' "$*" >&2; }
+
+# The mirror of the host's own apt sources for its release, in deb822 or one-line format.
+host_mirror() {
+    local suite="$1"
+    if compgen -G '/etc/apt/sources.list.d/*.sources' > /dev/null; then
+        awk -v suite="$suite" '
+            /^URIs:/ { uri = $2 }
+            /^Suites:/ { for (i = 2; i <= NF; i++) if ($i == suite) found = uri }
+            /^$/ { if (found) { print found; exit } uri = "" }
+            END { if (found) print found }' /etc/apt/sources.list.d/*.sources | head -n 1
+    fi
+    if [[ -f /etc/apt/sources.list ]]; then
+        awk -v suite="$suite" '$1 == "deb" && $3 == suite { print $2; exit }' /etc/apt/sources.list
+    fi
+}
+
+make_base() {
+    local suite mirror rootfs
+    # shellcheck source=/dev/null
+    suite="$(. /etc/os-release && echo "${SIGMAQ_SUITE:-$VERSION_CODENAME}")"
+    mirror="${SIGMAQ_MIRROR:-$(host_mirror "$suite" | head -n 1)}"
+    rootfs="$(mktemp -d)"
+    trap 'rm -rf "$rootfs"' RETURN
+    log "debootstrap $suite from ${mirror:-the default mirror} into $rootfs"
+    # shellcheck disable=SC2086  # an empty mirror means debootstrap's default
+    debootstrap --variant=minbase --include=python3,python3-venv "$suite" "$rootfs" $mirror \
+        > "$rootfs.log" 2>&1 || { tail -n 20 "$rootfs.log" >&2; rm -f "$rootfs.log"; return 1; }
+    rm -f "$rootfs.log"
+    # Nothing in the image installs packages or reads docs: drop apt's caches and lists, the
+    # documentation and the translations (about half of the root file system).
+    rm -rf "$rootfs"/var/cache/apt/* "$rootfs"/var/lib/apt/lists/* "$rootfs"/usr/share/doc/* \
+        "$rootfs"/usr/share/man/* "$rootfs"/usr/share/info/* "$rootfs"/usr/share/locale/*
+    tar -C "$rootfs" -c . | docker import --change 'ENV LANG=C.UTF-8' - "$base" > /dev/null
+}
+
+minor_of_base() {
+    docker run --rm --entrypoint python3 "$base" \
+        -c 'import sys; print("%d.%d" % sys.version_info[:2])'
+}
+
+start=$SECONDS
+if ! docker image inspect "$base" > /dev/null 2>&1; then
+    if [[ "$base" != sigmaq-base:local ]]; then
+        log "base image $base is missing (no registry is assumed; load it or build it first)"
+        exit 1
+    fi
+    make_base
+    log "base image $base made in $((SECONDS - start)) s"
+fi
+
+if [[ "$offline" == false ]]; then
+    step=$SECONDS
+    want="$(minor_of_base)"
+    have="$("$py" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+    if [[ "$want" != "$have" ]]; then
+        log "the base has Python $want but $py is $have: its wheels would not install; set PY"
+        exit 1
+    fi
+    # A stale sigmaq wheel of another version would stay beside the new one.
+    rm -f "$wheels"/sigmaq-*.whl
+    "$py" -m pip wheel --quiet --disable-pip-version-check --find-links "$wheels" \
+        --wheel-dir "$wheels" .
+    log "wheelhouse $wheels filled in $((SECONDS - step)) s"
+fi
+
+step=$SECONDS
+docker build --quiet --build-arg "BASE_IMAGE=$base" -f docker/Dockerfile -t "$tag" . > /dev/null
+log "image $tag built in $((SECONDS - step)) s ($((SECONDS - start)) s in all)"
