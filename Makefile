@@ -4,7 +4,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: serve test lint typecheck unit
+.PHONY: serve test lint typecheck unit image docker-test
 
 $(BIN)/sigmaq: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,17 @@ typecheck: $(BIN)/sigmaq
 	$(BIN)/mypy
 
 unit: $(BIN)/sigmaq
-	$(BIN)/pytest -n 2 --dist loadfile -q
+	$(BIN)/pytest -n 2 --dist loadfile -q --ignore=tests/docker
 
-test: lint typecheck unit
+# The image, the air-gapped way (docker/build.sh: a debootstrapped base, a wheelhouse built by
+# the venv's Python, which has pip and the base's minor version on Debian 12).
+image: $(BIN)/sigmaq
+	PY=$(CURDIR)/$(BIN)/python docker/build.sh
+
+# The Docker tests run in their own pytest process, not under xdist: they are one image build
+# (minutes, mostly waiting on the engine) followed by a few containers, so a second worker
+# would only compete with the build for the 2 cores. Skipped without an engine, except in CI.
+docker-test: $(BIN)/sigmaq
+	PY=$(CURDIR)/$(BIN)/python $(BIN)/pytest tests/docker -q
+
+test: lint typecheck unit docker-test
