@@ -37,19 +37,21 @@ COPY service ./service
 COPY docker/wheels /tmp/wheels
 # The sigmaq wheel is named by its path, so pip takes its dependencies from the wheelhouse too.
 # The running service installs nothing and runs no test suite: pip and the test suites of
-# numpy, scipy, pandas and pyarrow (about 100 MB) stay out of the image.
+# numpy, scipy, pandas and pyarrow (about 100 MB) stay out of the image. The bytecode is
+# compiled once here, on every core (pip compiles on one), since the service cannot write it.
 RUN python3 -m venv /opt/sigmaq \
     && set -- /tmp/wheels/sigmaq-*.whl \
     && if [ -e "$1" ]; then \
-        /opt/sigmaq/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels "$1"; \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-compile --no-index \
+            --find-links /tmp/wheels "$1"; \
     else \
-        /opt/sigmaq/bin/pip install --no-cache-dir .; \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-compile .; \
     fi \
     && /opt/sigmaq/bin/sigmaq --help > /dev/null \
     && /opt/sigmaq/bin/pip uninstall --yes --quiet pip \
-    && find /opt/sigmaq/lib/python3*/site-packages/numpy /opt/sigmaq/lib/python3*/site-packages/scipy \
-        /opt/sigmaq/lib/python3*/site-packages/pandas /opt/sigmaq/lib/python3*/site-packages/pyarrow \
-        -depth -type d -name tests -exec rm -rf {} +
+    && find /opt/sigmaq/lib -depth -type d -name tests \
+        -regex '.*/site-packages/\(numpy\|scipy\|pandas\|pyarrow\)/.*' -exec rm -rf {} + \
+    && /opt/sigmaq/bin/python -m compileall -q -j 0 /opt/sigmaq/lib > /dev/null
 
 FROM ${BASE_IMAGE}
 
