@@ -2,32 +2,35 @@
 # Build the SigmaQ image the way an air-gapped plant does: no image registry, and no network
 # inside `docker build`.
 #
-#     docker/build.sh [--offline] [TAG]        (TAG defaults to sigmaq:latest; `make image`)
+#     docker/build.sh [--offline | --base-only] [TAG]   (TAG: sigmaq:latest; `make image`)
 #
-# 1. Base image: SIGMAQ_BASE_IMAGE (default sigmaq-base:local). When that default is missing it
+# 1. Base image: BASE_IMAGE (default sigmaq-base:local). When that default is missing it
 #    is made from Debian's packages: `debootstrap --variant=minbase` of the host's release with
 #    python3 and python3-venv, trimmed, then `docker import`. It is kept between builds (remove
-#    it with `docker rmi sigmaq-base:local` to rebuild it); debootstrap needs root.
+#    it with `docker rmi sigmaq-base:local` to rebuild it); debootstrap needs root. Builds
+#    that run at the same time make it once: the second waits for the first (flock).
+#    --base-only stops after this step (.ci/run makes the base while the unit tests run).
 # 2. Wheelhouse: docker/wheels/ gets the sigmaq wheel and a wheel of every runtime dependency,
 #    built by the host's Python, which must have the base's minor version (the wheels are
 #    CPython-version specific). --offline skips this step and uses the wheelhouse as it is,
 #    e.g. one carried over from a connected machine.
 # 3. Image: docker/Dockerfile on that base, installing from the wheelhouse only.
 #
-# Environment: PY (the host Python, default python3), SIGMAQ_BASE_IMAGE, SIGMAQ_SUITE and
-# SIGMAQ_MIRROR (debootstrap's suite and mirror; default the host's release and the first
+# Environment: PY (the host Python, default python3), BASE_IMAGE, DEBIAN_SUITE and
+# DEBIAN_MIRROR (debootstrap's suite and mirror; default the host's release and the first
 # mirror of its apt sources).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 offline=false
-if [[ "${1:-}" == "--offline" ]]; then
-    offline=true
-    shift
-fi
+base_only=false
+case "${1:-}" in
+    --offline) offline=true && shift ;;
+    --base-only) base_only=true && shift ;;
+esac
 tag="${1:-sigmaq:latest}"
 py="${PY:-python3}"
-base="${SIGMAQ_BASE_IMAGE:-sigmaq-base:local}"
+base="${BASE_IMAGE:-sigmaq-base:local}"
 wheels=docker/wheels
 
 log() { printf 'build.sh: %s\n' "$*" >&2; }
@@ -50,8 +53,8 @@ host_mirror() {
 make_base() {
     local suite mirror rootfs
     # shellcheck source=/dev/null
-    suite="$(. /etc/os-release && echo "${SIGMAQ_SUITE:-$VERSION_CODENAME}")"
-    mirror="${SIGMAQ_MIRROR:-$(host_mirror "$suite" | head -n 1)}"
+    suite="$(. /etc/os-release && echo "${DEBIAN_SUITE:-$VERSION_CODENAME}")"
+    mirror="${DEBIAN_MIRROR:-$(host_mirror "$suite" | head -n 1)}"
     rootfs="$(mktemp -d)"
     trap 'rm -rf "$rootfs"' RETURN
     log "debootstrap $suite from ${mirror:-the default mirror} into $rootfs"
@@ -77,8 +80,16 @@ if ! docker image inspect "$base" > /dev/null 2>&1; then
         log "base image $base is missing (no registry is assumed; load it or build it first)"
         exit 1
     fi
-    make_base
-    log "base image $base made in $((SECONDS - start)) s"
+    exec 9> "${TMPDIR:-/tmp}/sigmaq-base.lock"
+    flock 9
+    if ! docker image inspect "$base" > /dev/null 2>&1; then
+        make_base
+        log "base image $base made in $((SECONDS - start)) s"
+    fi
+    exec 9>&-
+fi
+if [[ "$base_only" == true ]]; then
+    exit 0
 fi
 
 if [[ "$offline" == false ]]; then
