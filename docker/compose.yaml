@@ -6,9 +6,10 @@
 #
 # (`docker-compose` works the same). SIGMAQ_API_KEYS is required: the service binds 0.0.0.0
 # inside the container and refuses to do so without a key, and compose refuses to start when
-# the variable is unset. SIGMAQ_IMAGE (default sigmaq:latest) and SIGMAQ_PORT (the port on
-# 127.0.0.1, default 8000) are optional. The project is named by -p, not by a top-level
-# `name:`, which Debian's docker-compose 1.29 rejects; the volume is <project>_sigmaq-data.
+# the variable is unset. Two optional variables are read by compose itself, not by the
+# service: SIGMAQ_IMAGE (default sigmaq:latest) and SIGMAQ_HOST_PORT (the port published on
+# 127.0.0.1, default 8000). The project is named by -p, not by a top-level `name:`, which
+# Debian's docker-compose 1.29 rejects; the volume is <project>_sigmaq-data.
 # `--build` instead builds from the sources with the default base image, which needs a
 # registry and the package index.
 #
@@ -26,7 +27,7 @@ services:
     environment:
       SIGMAQ_API_KEYS: ${SIGMAQ_API_KEYS:?set SIGMAQ_API_KEYS to one or more API keys}
     ports:
-      - "127.0.0.1:${SIGMAQ_PORT:-8000}:8000"
+      - "127.0.0.1:${SIGMAQ_HOST_PORT:-8000}:8000"
     volumes:
       - sigmaq-data:/data
     # A small init as PID 1 forwards SIGTERM and reaps job workers whose parent has gone.

@@ -53,6 +53,8 @@ def image() -> Iterator[str]:
             capture_output=True,
             text=True,
             timeout=BUILD_TIMEOUT_S,
+            # The debootstrapped base is the path under test, whatever the caller's BASE_IMAGE.
+            env={k: v for k, v in os.environ.items() if k != "BASE_IMAGE"},
             check=False,
         )
         assert result.returncode == 0, f"docker/build.sh failed:\n{result.stderr[-5000:]}"

@@ -17,7 +17,6 @@ from tests.docker._engine import (
     compose_command,
     run,
     unique_name,
-    wait_healthy,
 )
 from tests.docker._flow import run_table1
 from tests.service._server import REPO_ROOT, free_port
@@ -38,7 +37,7 @@ def compose(project: str) -> list[str]:
 def service(image: str) -> Iterator[tuple[list[str], Endpoint, dict[str, str]]]:
     project = unique_name()
     port = free_port()
-    env = {"SIGMAQ_API_KEYS": API_KEY, "SIGMAQ_IMAGE": image, "SIGMAQ_PORT": str(port)}
+    env = {"SIGMAQ_API_KEYS": API_KEY, "SIGMAQ_IMAGE": image, "SIGMAQ_HOST_PORT": str(port)}
     command = compose(project)
     try:
         run([*command, "up", "--detach", "--no-build"], env=env, timeout=180)
@@ -69,5 +68,6 @@ def test_the_table1_example_flows_through_the_compose_service(
     with endpoint.client() as client:
         table1 = run_table1(client)
     assert len(table1.act) == 2
+    # Still the one container it started (the HEALTHCHECK is tested on the image itself).
     container = run([*command, "ps", "--quiet", "sigmaq"], env=env).stdout.strip()
-    assert wait_healthy(container) == "healthy"
+    assert run(["docker", "inspect", "--format", "{{.RestartCount}}", container]).stdout == "0\n"
