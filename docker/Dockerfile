@@ -2,16 +2,16 @@
 #
 # The supported way to build it, with no image registry and no network inside the build, is
 # `make image` (docker/build.sh): it debootstraps a Debian base image, fills the wheelhouse
-# docker/wheels/ on the host and builds this file on that base. By hand, from the repository
-# root (the context must contain pyproject.toml, README.md, core/, service/ and docker/wheels/;
-# the root .dockerignore keeps everything else out):
+# docker/wheelhouse/ on the host and builds this file on that base. By hand, from the repository
+# root (the context must contain pyproject.toml, README.md, core/, service/ and
+# docker/wheelhouse/; the root .dockerignore keeps everything else out):
 #
 #     docker build -f docker/Dockerfile --build-arg BASE_IMAGE=sigmaq-base:local -t sigmaq .
 #
 # BASE_IMAGE is any image with python3 (>= 3.11) and its venv module; the default is the
-# official slim Python image, for hosts that reach a registry. When docker/wheels/ holds wheels
-# the package and its dependencies come from there only (pip --no-index); when it holds none
-# they come from the package index.
+# official slim Python image, for hosts that reach a registry. When docker/wheelhouse/ holds
+# wheels the package and its dependencies come from there only (pip --no-index); when it holds
+# none they come from the package index.
 #
 # Run. API keys are REQUIRED: with no key configured the service refuses to bind anywhere but
 # loopback, and this image binds 0.0.0.0 (see CMD). Keys come from the environment only:
@@ -30,28 +30,39 @@ FROM ${BASE_IMAGE} AS install
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
+# First the dependencies, from docker/wheelhouse/deps (when it holds wheels): this layer is
+# rebuilt only when a dependency changes, not when SigmaQ's sources do. The running service
+# installs nothing and runs no test suite, so the test suites of numpy, scipy, pandas and
+# pyarrow (about 100 MB) go; the bytecode is compiled here, on every core (pip compiles on
+# one), since the service cannot write it.
+COPY docker/wheelhouse/deps /tmp/wheels
+RUN python3 -m venv /opt/sigmaq \
+    && set -- /tmp/wheels/*.whl \
+    && if [ -e "$1" ]; then \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-compile --no-index \
+            --find-links /tmp/wheels "$@"; \
+    fi \
+    && find /opt/sigmaq/lib -depth -type d -name tests \
+        -regex '.*/site-packages/\(numpy\|scipy\|pandas\|pyarrow\)/.*' -exec rm -rf {} + \
+    && /opt/sigmaq/bin/python -m compileall -q -j 0 /opt/sigmaq/lib > /dev/null
+
+# Then SigmaQ: its wheel from docker/wheelhouse/sigmaq, or, with no wheelhouse, the sources
+# with every dependency from the package index.
 WORKDIR /tmp/sigmaq-src
 COPY pyproject.toml README.md ./
 COPY core ./core
 COPY service ./service
-COPY docker/wheels /tmp/wheels
-# The sigmaq wheel is named by its path, so pip takes its dependencies from the wheelhouse too.
-# The running service installs nothing and runs no test suite: pip and the test suites of
-# numpy, scipy, pandas and pyarrow (about 100 MB) stay out of the image. The bytecode is
-# compiled once here, on every core (pip compiles on one), since the service cannot write it.
-RUN python3 -m venv /opt/sigmaq \
-    && set -- /tmp/wheels/sigmaq-*.whl \
+COPY docker/wheelhouse/sigmaq /tmp/sigmaq-wheel
+RUN set -- /tmp/sigmaq-wheel/sigmaq-*.whl \
     && if [ -e "$1" ]; then \
-        /opt/sigmaq/bin/pip install --no-cache-dir --no-compile --no-index \
-            --find-links /tmp/wheels "$1"; \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels "$1"; \
     else \
-        /opt/sigmaq/bin/pip install --no-cache-dir --no-compile .; \
+        /opt/sigmaq/bin/pip install --no-cache-dir .; \
     fi \
-    && /opt/sigmaq/bin/sigmaq --help > /dev/null \
-    && /opt/sigmaq/bin/pip uninstall --yes --quiet pip \
     && find /opt/sigmaq/lib -depth -type d -name tests \
         -regex '.*/site-packages/\(numpy\|scipy\|pandas\|pyarrow\)/.*' -exec rm -rf {} + \
-    && /opt/sigmaq/bin/python -m compileall -q -j 0 /opt/sigmaq/lib > /dev/null
+    && /opt/sigmaq/bin/pip uninstall --yes --quiet pip \
+    && /opt/sigmaq/bin/sigmaq --help > /dev/null
 
 FROM ${BASE_IMAGE}
 

@@ -10,10 +10,11 @@
 #    it with `docker rmi sigmaq-base:local` to rebuild it); debootstrap needs root. Builds
 #    that run at the same time make it once: the second waits for the first (flock).
 #    --base-only stops after this step (.ci/run makes the base while the unit tests run).
-# 2. Wheelhouse: docker/wheels/ gets the sigmaq wheel and a wheel of every runtime dependency,
-#    built by the host's Python, which must have the base's minor version (the wheels are
-#    CPython-version specific). --offline skips this step and uses the wheelhouse as it is,
-#    e.g. one carried over from a connected machine.
+# 2. Wheelhouse: docker/wheelhouse/ gets a wheel of every runtime dependency (deps/) and the
+#    sigmaq wheel (sigmaq/; apart, so that a change to SigmaQ's sources leaves the image's
+#    dependency layer cached), built by the host's Python, which must have the base's minor
+#    version (the wheels are CPython-version specific). --offline skips this step and uses
+#    the wheelhouse as it is, e.g. one carried over from a connected machine.
 # 3. Image: docker/Dockerfile on that base, installing from the wheelhouse only.
 #
 # Environment: PY (the host Python, default python3), BASE_IMAGE, DEBIAN_SUITE and
@@ -31,7 +32,7 @@ esac
 tag="${1:-sigmaq:latest}"
 py="${PY:-python3}"
 base="${BASE_IMAGE:-sigmaq-base:local}"
-wheels=docker/wheels
+wheelhouse=docker/wheelhouse
 
 log() { printf 'build.sh: %s\n' "$*" >&2; }
 
@@ -75,6 +76,10 @@ minor_of_base() {
 }
 
 start=$SECONDS
+if ! docker info > /dev/null 2>&1; then
+    log "no Docker engine answers (docker info); start dockerd first"
+    exit 1
+fi
 if ! docker image inspect "$base" > /dev/null 2>&1; then
     if [[ "$base" != sigmaq-base:local ]]; then
         log "base image $base is missing (no registry is assumed; load it or build it first)"
@@ -100,11 +105,20 @@ if [[ "$offline" == false ]]; then
         log "the base has Python $want but $py is $have: its wheels would not install; set PY"
         exit 1
     fi
-    # A stale sigmaq wheel of another version would stay beside the new one.
-    rm -f "$wheels"/sigmaq-*.whl
-    "$py" -m pip wheel --quiet --disable-pip-version-check --find-links "$wheels" \
-        --wheel-dir "$wheels" .
-    log "wheelhouse $wheels filled in $((SECONDS - step)) s"
+    # Emptied first, so that no stale version stays beside the new one: the image installs
+    # every dependency wheel. Unchanged wheels come back byte for byte (from pip's cache), so
+    # docker's build cache, which ignores modification times, still holds.
+    rm -f "$wheelhouse"/deps/*.whl "$wheelhouse"/sigmaq/*.whl
+    # SigmaQ's wheel is built from a copy of the sources: setuptools' build/ in the tree can
+    # hold a module since deleted. A fixed SOURCE_DATE_EPOCH makes the wheel the same bytes
+    # for the same sources, so an unchanged SigmaQ is a cache hit too.
+    src="$(mktemp -d)"
+    trap 'rm -rf "$src"' EXIT
+    cp -r pyproject.toml README.md core service "$src/"
+    SOURCE_DATE_EPOCH=315532800 "$py" -m pip wheel --quiet --disable-pip-version-check \
+        --wheel-dir "$wheelhouse/deps" "$src"
+    mv "$wheelhouse"/deps/sigmaq-*.whl "$wheelhouse/sigmaq/"
+    log "wheelhouse $wheelhouse filled in $((SECONDS - step)) s"
 fi
 
 step=$SECONDS
