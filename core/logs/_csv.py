@@ -18,8 +18,9 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from core.errors import LogReadError
-from core.logs._convert import FALSE, TRUE, RawBatch
+from core.logs._convert import RawBatch
 from core.logs._file import FileSource
+from core.logs._values import FALSE, TRUE
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 
@@ -134,7 +135,7 @@ class CsvSource(FileSource):
             decimal_point=spec.decimal,
         )
         # pyarrow reads its own handle: through a Python file object every block read would
-        # hold the GIL (measured: about 3x slower on a 10^7-row file).
+        # hold the GIL (figure: bench/README.md, "Ingest").
         with pa.OSFile(self.path, "rb") as handle:
             reader = pacsv.open_csv(
                 handle,
