@@ -66,9 +66,11 @@ RUN set -- /tmp/sigmaq-wheel/sigmaq-*.whl \
 
 FROM ${BASE_IMAGE}
 
+# matplotlib (the HTML report's plots) keeps its font cache in /tmp, not in the data volume.
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     LANG=C.UTF-8 \
+    MPLCONFIGDIR=/tmp/matplotlib \
     PATH=/opt/sigmaq/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 
 # An unprivileged user that owns nothing but the data directory.

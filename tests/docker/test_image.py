@@ -100,6 +100,15 @@ def test_the_table1_example_flows_from_upload_to_act(table1: Table1) -> None:
     assert all(0.0 < p < 1.0 for row in table1.table for p in row["probs"])
 
 
+def test_the_html_report_renders_in_the_container(container: str, table1: Table1) -> None:
+    # The report draws its plots with matplotlib, as the unprivileged user.
+    with container_endpoint(container).client() as client:
+        response = client.get(f"/v1/policies/{table1.policy_id}/report.html")
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"].startswith("text/html")
+    assert "<svg" in response.text
+
+
 def test_the_healthcheck_turns_healthy(container: str) -> None:
     assert wait_healthy(container) == "healthy"
 
