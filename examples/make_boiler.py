@@ -26,6 +26,7 @@ is the same every time). The log pairs with ``examples/boiler.json``.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -42,13 +43,24 @@ DT = 10.0
 """Seconds per step."""
 
 
-def simulate(rng: np.random.Generator, run: int, start_time: float) -> pd.DataFrame:
-    """One run of the plant under the operators' policy, one row per step."""
+def operators(rng: np.random.Generator, state: tuple[float, float, float, float]) -> int:
+    """The operators' valve step in ``state`` = (pressure, level, flow, temperature)."""
+    level = state[1]
+    toward = -int(np.sign(level)) if abs(level) > 0.03 else 0
+    return toward if rng.random() < 0.7 else int(rng.integers(-1, 2))
+
+
+Policy = Callable[[np.random.Generator, tuple[float, float, float, float]], int]
+
+
+def simulate(
+    rng: np.random.Generator, run: int, start_time: float, policy: Policy = operators
+) -> pd.DataFrame:
+    """One run of the plant under ``policy`` (default the operators'), one row per step."""
     p, level, flow, temp = 110.0, 0.0, rng.uniform(30, 70), rng.normal(210, 3)
     rows = []
     for k in range(STEPS):
-        toward = -int(np.sign(level)) if abs(level) > 0.03 else 0
-        action = toward if rng.random() < 0.7 else int(rng.integers(-1, 2))
+        action = policy(rng, (p, level, flow, temp))
         reward = 0.0 - (level / 0.1) ** 2 - ((p - 110.0) / 20.0) ** 2
         next_level = 0.9 * level + 0.04 * action - 0.001 * (flow - 50.0) + rng.normal(0, 0.02)
         tripped = abs(next_level) > 0.35
