@@ -20,7 +20,7 @@ The verdict and every sentence about it are worded in :mod:`core.report.improvem
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -286,6 +286,11 @@ def improve(
             checked = validate(
                 model, c.policy, split, gamma=solve.gamma, xi=c.xi_corrected, rng=rng
             )
+            if checked.status == "contradicted" and policies is None:
+                # The held-out data rule the claim out, and the verdict says "keep today's
+                # operation": the operators keep every cell, so that `act` and the policy table
+                # serve what the verdict says (docs/decisions.md, "The improvement stage").
+                c = replace(c, deferred=np.ones_like(c.deferred))
         outcomes.append(Outcome(c, checked))
     behaviour = empirical_behaviour(batch)
     check = _check(model, split, solve.gamma)

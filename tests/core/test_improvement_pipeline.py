@@ -181,3 +181,20 @@ def test_the_verdict_never_deploys_an_optimistic_xi_or_a_kept_operation() -> Non
     got, reason, validated, _ = verdict(Outcome(kept, None))
     assert (got, validated) == ("not-better", "not-validated")
     assert "Keep today's operation" in reason
+
+
+def test_a_contradicted_claim_hands_every_cell_back_to_the_operators(monkeypatch) -> None:
+    import core.improvement_stage as stage
+
+    monkeypatch.setattr(stage, "validate", lambda *a, **k: _validated("contradicted"))
+    report = _report(_chain_log(1), _spec(xi=1.0))
+    sol = report.solution(1.0)
+    assert sol.improvement.verdict == "not-better"
+    assert sol.improvement.validated == "contradicted"
+    assert all(c.deferred for c in sol.cells)
+    assert sol.improvement.deferred_cells == N_STATES
+    # What is served is the operators' distribution of the log (0.7 / 0.3 in visited cells).
+    visited = [c for c in sol.cells if c.visits > 0]
+    assert visited
+    for c in visited:
+        assert c.probs == pytest.approx([0.7, 0.3], abs=0.1)
