@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from pydantic import ValidationError
 
 from core import table
 from core.errors import LogReadError
@@ -29,7 +30,7 @@ from core.spec import LogSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
-from service.errors import NotFound
+from service.errors import Conflict, NotFound
 from service.ingest_limits import ingest_limits
 from service.job_context import Progress, ProgressReporter, WorkerContext
 from service.resources import TARGET_KIND
@@ -228,8 +229,23 @@ def load_report_bytes(data_dir: Path, policy_id: str) -> bytes:
 
 
 def load_report(data_dir: Path, policy_id: str) -> Report:
-    """The stored report, validated."""
-    return Report.model_validate_json(load_report_bytes(data_dir, policy_id))
+    """The stored report, validated.
+
+    Raises:
+        Conflict: The report was written by an earlier SigmaQ whose report schema this one
+            no longer reads (before the improvement block, report version 2): solve again.
+    """
+    raw = load_report_bytes(data_dir, policy_id)
+    try:
+        return Report.model_validate_json(raw)
+    except ValidationError:
+        msg = (
+            f"the report of policy {policy_id!r} was written by an earlier SigmaQ version and "
+            "cannot be read as a current report; its JSON is still served by GET "
+            f"/v1/policies/{policy_id}; solve the model again for a policy that act and the "
+            "HTML page can use"
+        )
+        raise Conflict(msg) from None
 
 
 def run_task(

@@ -279,3 +279,21 @@ def test_the_default_solve_improves_on_todays_operation_and_act_says_where_it_de
     )
     assert refused.status_code == 422
     assert "no data in this cell: defer to the operator" in refused.json()["detail"]
+
+
+def test_a_report_of_an_earlier_version_is_a_409_for_act_not_a_500(
+    client: TestClient, data_dir: Any, model: dict[str, Any]
+) -> None:
+    import json
+
+    policy_id = _solve(client, model["id"])
+    path = data_dir / "policies" / policy_id / "report.json"
+    old = json.loads(path.read_text())
+    for sol in old["solutions"]:
+        sol.pop("improvement", None)
+        sol["summary"]["guaranteed_gain"] = 0.0  # what a version-1 report held
+    path.write_text(json.dumps(old))
+    assert client.get(f"/v1/policies/{policy_id}").status_code == 200  # served as written
+    response = client.post(f"/v1/policies/{policy_id}/act", json={"state": [0]})
+    assert response.status_code == 409, response.text
+    assert "earlier SigmaQ version" in response.json()["detail"]
