@@ -8,6 +8,14 @@ worst run, the runs below π_b (true value < V^πb − 1e-9) and, for methods th
 (``Improvement.guaranteed`` / ``probability`` / ``verdict``), its frequentist check. The
 published numbers (``shared/benchmarks/safe-policy-improvement.md``) are printed beside.
 
+A method may *defer* cells to the operators (``Improvement.deferred``; SigmaQ's method does, in
+every cell where its policy is the operators' distribution, and in all cells when it keeps
+today's operation). In the product the operators act there (``act`` answers "defer to the
+operator"), so the deployed policy is evaluated with the TRUE π_b in its deferred rows
+(:meth:`~core.improvement.Improvement.acting`), whatever estimate π̂_b the method was given;
+keeping today's operation is then ΔV = 0 exactly. The reference methods defer nothing: their
+policy is evaluated as returned.
+
 Garnets are random MDPs: each data set draws its own Garnet (and baseline), so values are
 printed normalised, ``(V^π − V^πb) / (V* − V^πb)`` (0 = the baseline, 1 = optimal), as in the
 Soft-SPIBB paper.
@@ -163,7 +171,8 @@ def run_one(
         imp = registry[name](
             batch, gamma=GAMMA, behaviour=pi_b if known_behaviour else None, **params
         )
-        value = exact_value(sim, imp.policy, GAMMA)[1]
+        # Deferred cells are run by the operators: their TRUE π_b acts there (module docstring).
+        value = exact_value(sim, imp.acting(pi_b), GAMMA)[1]
         out.append(
             Record(
                 name,

@@ -152,6 +152,9 @@ class Improvement:
         guaranteed: The reported lower bound on ΔV at the method's confidence.
         probability: The reported P(ΔV > 0).
         verdict: ``"deploy"``, ``"not-better"`` or ``"collect-more-data"``.
+        deferred: Shape ``(S,)``; cells where the method hands control back to the operators
+            (its ``policy`` row there is only the operators' estimated distribution). ``None``
+            for methods without deferral (the reference methods): their rows are acted on.
     """
 
     policy: NDArray[np.float64]
@@ -160,3 +163,28 @@ class Improvement:
     guaranteed: float | None = None
     probability: float | None = None
     verdict: str | None = None
+    deferred: NDArray[np.bool_] | None = None
+
+    def acting(self, behaviour: ArrayLike) -> NDArray[np.float64]:
+        """The policy that really acts once deployed: ``behaviour`` in the deferred cells.
+
+        In a deferred cell the operators act (the product's ``act`` answers "defer to the
+        operator"), so what runs there is today's TRUE operation, not the log's estimate of it.
+
+        Args:
+            behaviour: Shape ``(S, A)``; the operators' true policy.
+
+        Returns:
+            Shape ``(S, A)``; ``policy`` with the deferred rows replaced by ``behaviour``.
+        """
+        if self.deferred is None:
+            return self.policy
+        pi_b = np.asarray(behaviour, dtype=np.float64)
+        if pi_b.shape != self.policy.shape or self.deferred.shape != self.policy.shape[:1]:
+            msg = (
+                f"behaviour {pi_b.shape!r} and deferred {self.deferred.shape!r} must match "
+                f"the policy {self.policy.shape!r}"
+            )
+            raise ValueError(msg)
+        out: NDArray[np.float64] = np.where(self.deferred[:, None], pi_b, self.policy)
+        return out

@@ -136,6 +136,7 @@ class GuaranteedImprovement:
             guaranteed=self.guaranteed,
             probability=self.probability,
             verdict=self.verdict,
+            deferred=self.deferred,
         )
 
 
