@@ -9,10 +9,11 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
 3. **Score.** Each candidate's improvement ``ΔV = V^π(d0) − V^πb(d0)`` is scored by its
    lower confidence bound ``E[ΔV] − ξ_K σ(ΔV)``, with the first-order σ of one adjoint solve
    (:mod:`~core.improvement._adjoint`) including the error of the estimated behaviour policy.
-   E[ΔV] is the model's less an *unseen-successor allowance* (:func:`_unseen_allowance`): a
-   pair seen N times may hide successors of mass ~ β/(N + β), charged at their worst on the
-   occupancy the new policy adds; that mass's own uncertainty enters σ. This is what keeps
-   the bound honest after the choice (the optimizer's curse feeds on thin pairs).
+   E[ΔV] is the model's less an *unseen-successor allowance* (:mod:`~core.improvement._allowance`):
+   a pair seen N times may hide successors of mass ~ β/(N + β) (Good–Turing's where N ≤ 2),
+   charged at their worst on the occupancy the new policy adds; that mass's own uncertainty
+   enters σ. This is what keeps the bound honest after the choice (the optimizer's curse
+   feeds on thin pairs).
    ``ξ_K = Φ⁻¹(1 − (1 − Φ(ξ))/K)`` is the union-bound correction for choosing among K
    candidates. With ``holdout > 0`` the candidates are built on one part of the log and scored
    on the rest (time blocks or whole episodes); measured honest but weaker, hence off by
@@ -34,7 +35,8 @@ from numpy.typing import NDArray
 from scipy.stats import norm
 
 from core import Estimate
-from core.improvement._adjoint import ImprovementMoments, improvement_moments, policy_values
+from core.improvement._adjoint import improvement_moments, policy_values
+from core.improvement._allowance import unseen_allowance
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._candidates import spibb_policy
 from core.improvement._model import fallback_reward, fit_observed
@@ -168,41 +170,6 @@ def _split(batch: Batch, holdout: float) -> tuple[NDArray[np.bool_], NDArray[np.
     return ~score, score
 
 
-def _unseen_allowance(
-    estimate: Estimate, mom: ImprovementMoments, pessimism: float, gamma: float, r_min: float
-) -> tuple[float, NDArray[np.float64]]:
-    """First-order loss if the new policy's *extra* visits met unseen successors at their worst.
-
-    A pair tried N times may still have successors never seen, with mass ~ β/(N + β)
-    (a Good–Turing-like allowance; β = ``pessimism``). Sent to the worst cell the log acts in
-    at the worst continuing reward (``r_min + γ min V^π``, the untried pairs' fallback), the
-    pair's backup ``Q^π(s, a)`` would drop by ``β/(N + β) (Q^π(s, a) − r_min − γ min V^π)``.
-    Only the occupancy the new policy adds over the operators', ``(w_π − w_b)⁺``, is charged:
-    the operators' own visits are what the log measured, and avoiding a thin pair must not
-    count as an improvement. Both terms of the difference move alike under a reward shift
-    (by ``c/(1−γ)``, terminating steps included) and scale with the rewards: the allowance
-    is shift-invariant and scale-equivariant.
-    """
-    if pessimism == 0:
-        return 0.0, np.zeros_like(mom.pair_variance)
-    new = mom.new
-    s = estimate.n_states
-    acted = estimate.visits.reshape(s, -1).sum(axis=1) > 0
-    floor = float(new.v[acted].min()) if acted.any() else float(new.v.min())
-    worst = r_min + gamma * floor
-    n = estimate.visits
-    unseen = np.where(n > 0, pessimism / (n + pessimism), 0.0)
-    gap = np.maximum(new.q - worst, 0.0)
-    extra = np.maximum(new.weight - mom.old.weight, 0.0)
-    # The unseen mass is itself uncertain, Beta(β, N): variance m (1 − m)/(N + β + 1). A pair
-    # seen 3 times with one successor has no Dirichlet spread at all, but this one. Its
-    # exposure in ΔV is the difference of the two policies' (w · gap): symmetric, so leaving
-    # a thin pair is as uncertain as entering it.
-    exposure = new.weight * gap - mom.old.weight * np.maximum(mom.old.q - worst, 0.0)
-    var = exposure**2 * unseen * (1.0 - unseen) / (n + pessimism + 1.0)
-    return float((extra * unseen * gap).sum()), var.reshape(s, -1)
-
-
 def _build(
     model: Estimate,
     *,
@@ -253,7 +220,8 @@ def guaranteed_improvements(
         holdout: Fraction of the log held out for scoring, in [0, 0.5]; 0 scores on the
             whole log (the default: the allowance below keeps it calibrated, and holding
             out halves the data behind the policy; measured in docs/decisions.md).
-        pessimism: β of the unseen-successor allowance (:func:`_unseen_allowance`), ≥ 0.
+        pessimism: β of the unseen-successor allowance (:mod:`~core.improvement._allowance`),
+            ≥ 0.
         bootstrap: Number of redrawn logs measuring each candidate's optimizer's curse
             (:func:`~core.improvement._optimism.optimism`; 0: none; unused with a hold-out).
 
@@ -281,6 +249,10 @@ def guaranteed_improvements(
         fit_observed(score_counts, alpha=alpha, gamma=gamma) if holdout > 0 else model_build
     )
     n_build = model_build.visits.reshape(batch.n_states, batch.n_actions)
+    once = score_counts.count == 1
+    singletons = np.bincount(
+        score_counts.rows()[once], minlength=batch.n_states * batch.n_actions
+    ).astype(np.float64)
     old = policy_values(model_score, pi_score, gamma=gamma, start=d0)
 
     scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]]
@@ -303,7 +275,9 @@ def guaranteed_improvements(
             deferred=deferred,
             old=old,
         )
-        allowance, unseen_var = _unseen_allowance(model_score, mom, pessimism, gamma, r_min)
+        allowance, unseen_var = unseen_allowance(
+            model_score, mom, pessimism, gamma, r_min, singletons
+        )
         pair_var = mom.pair_variance + unseen_var
         sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
         curse = 0.0
