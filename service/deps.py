@@ -15,7 +15,10 @@ from service.executor import JobExecutor
 from service.settings import Settings
 from service.store import Store
 
-__all__ = ["ExecutorDep", "Page", "PageDep", "SettingsDep", "StoreDep"]
+__all__ = ["MAX_OFFSET", "ExecutorDep", "Page", "PageDep", "SettingsDep", "StoreDep"]
+
+MAX_OFFSET = 1_000_000_000
+"""Largest ``offset`` of a list endpoint: far beyond any store, far below SQLite's 64-bit range."""
 
 
 async def _store(request: Request) -> Store:
@@ -42,7 +45,10 @@ class Page:
 
 
 def _page(
-    offset: Annotated[int, Query(ge=0, description="Items to skip.", examples=[0])] = 0,
+    offset: Annotated[
+        int,
+        Query(ge=0, le=MAX_OFFSET, description="Items to skip (at most 10⁹).", examples=[0]),
+    ] = 0,
     limit: Annotated[
         int, Query(ge=1, le=500, description="Largest number of items to return.", examples=[50])
     ] = 50,
