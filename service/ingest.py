@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 
 from pydantic import ValidationError
@@ -10,7 +9,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
 
 from core.errors import SpecError
-from core.spec import LogSpec, format_validation_error
+from core.spec import LogSpec, format_validation_error, parse_document
 from service import catalog
 from service.artifacts import SOURCE, resource_dir
 from service.atomic import atomic_path
@@ -33,11 +32,7 @@ def _log_spec(upload: Upload) -> LogSpec:
     if text is None:
         msg = "the form has no 'spec' part; send the log spec (JSON) as a part named 'spec'"
         raise UnprocessableRequest(msg)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as err:
-        msg = f"spec is not valid JSON: {err.msg} at line {err.lineno}, column {err.colno}"
-        raise SpecError(msg) from None
+    data = parse_document(text, syntax="json", source="the 'spec' part")
     try:
         return LogSpec.model_validate(data)
     except ValidationError as err:

@@ -5,7 +5,8 @@ validated in one place and appears once in the OpenAPI document. Every model for
 keys (a typo is an error, not a silently ignored option) and rejects NaN and infinity.
 
 :func:`load_spec` reads a :class:`PipelineSpec` from a JSON or YAML file; :func:`parse_spec`
-validates an already-parsed mapping. Both raise :class:`~core.errors.SpecError` whose message
+validates an already-parsed mapping; :func:`parse_document` parses any spec text with bounds on
+its size and nesting depth. Both raise :class:`~core.errors.SpecError` whose message
 lists every problem as ``location: what was expected, got what was found``, for example
 ``grid.dims[1].bins: must be ≥ 1, got 0``.
 
@@ -14,6 +15,10 @@ The package holds one module per spec family: :mod:`~core.spec.log`, :mod:`~core
 whole spec and its loaders); :mod:`~core.spec.error_text` renders pydantic errors.
 """
 
+from core.spec.document import (
+    MAX_DEPTH,
+    parse_document,
+)
 from core.spec.error_text import (
     format_validation_error,
 )
@@ -60,6 +65,7 @@ from core.spec.solve import (
 )
 
 __all__ = [
+    "MAX_DEPTH",
     "ActionBins",
     "AlignSpec",
     "Dim",
@@ -90,6 +96,7 @@ __all__ = [
     "UniformStart",
     "format_validation_error",
     "load_spec",
+    "parse_document",
     "parse_spec",
     "split_reference",
 ]

@@ -7,13 +7,11 @@ lists every problem as ``location: what was expected, got what was found``.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Self
+from typing import Any, Literal, Self
 
-import yaml
 from pydantic import (
     Field,
     ValidationError,
@@ -22,6 +20,7 @@ from pydantic import (
 
 from core.errors import SpecError
 from core.spec._base import SpecModel
+from core.spec.document import parse_document
 from core.spec.error_text import format_validation_error, shorten
 from core.spec.estimator import EstimatorSpec
 from core.spec.grid import GridSpec
@@ -123,7 +122,8 @@ def load_spec(path: str | Path) -> PipelineSpec:
         The validated specification.
 
     Raises:
-        SpecError: The file cannot be read or parsed, or the specification is invalid; the
+        SpecError: The file cannot be read or parsed, nests deeper than
+            :data:`~core.spec.document.MAX_DEPTH` levels, or the specification is invalid; the
             message lists every problem with its location.
     """
     path = Path(path)
@@ -132,17 +132,8 @@ def load_spec(path: str | Path) -> PipelineSpec:
     except (OSError, UnicodeDecodeError) as err:
         msg = f"Cannot read the specification {str(path)!r}: {err}"
         raise SpecError(msg, file=str(path)) from None
-    try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except json.JSONDecodeError as err:
-        msg = (
-            f"Cannot parse {str(path)!r} as JSON: {err.msg} at line {err.lineno}, "
-            f"column {err.colno}"
-        )
-        raise SpecError(msg, file=str(path)) from None
-    except yaml.YAMLError as err:
-        msg = f"Cannot parse {str(path)!r} as YAML: {err}"
-        raise SpecError(msg, file=str(path)) from None
+    syntax: Literal["json", "yaml"] = "json" if path.suffix.lower() == ".json" else "yaml"
+    data = parse_document(text, syntax=syntax, source=repr(str(path)))
     return parse_spec(data, source=str(path))
 
 

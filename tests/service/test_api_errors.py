@@ -96,8 +96,8 @@ def _log_fields() -> list[str]:
 def test_a_spec_that_is_not_json_is_422(client: TestClient) -> None:
     body = problem(upload(client, chain_log(), "{format: csv"), 422)
     assert body["detail"] == (
-        "spec is not valid JSON: Expecting property name enclosed in double quotes at line 1, "
-        "column 2"
+        "Cannot parse the 'spec' part as JSON: Expecting property name enclosed in double "
+        "quotes at line 1, column 2"
     )
 
 

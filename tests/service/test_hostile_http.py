@@ -6,7 +6,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.deps import MAX_OFFSET
-from tests.service.conftest import problem
+from tests.service.conftest import chain_log, problem, upload
 
 LISTS = ["/v1/datasets", "/v1/models", "/v1/policies", "/v1/jobs"]
 
@@ -25,3 +25,17 @@ def test_largest_offset_is_an_empty_page(client: TestClient, path: str) -> None:
     assert page.status_code == 200, page.text
     assert page.json()["data"] == []
 
+
+def test_a_spec_part_nested_200000_deep_is_a_422_saying_so(client: TestClient) -> None:
+    deep = "[" * 200_000 + "]" * 200_000
+    body = problem(upload(client, chain_log(), deep), 422)
+    assert body["detail"].startswith("Cannot parse the 'spec' part: it is nested more than")
+
+
+@pytest.mark.parametrize("path", ["/v1/models", "/v1/policies", "/v1/models/m/act"])
+@pytest.mark.parametrize("depth", [200_000, 5_000, 900])
+def test_a_json_body_nested_deep_is_a_4xx(client: TestClient, path: str, depth: int) -> None:
+    deep = '{"a":' * depth + "1" + "}" * depth
+    response = client.post(path, content=deep, headers={"content-type": "application/json"})
+    assert response.status_code in (400, 404, 422), response.text
+    assert response.headers["content-type"] == "application/problem+json"
