@@ -3,7 +3,8 @@
 Exit codes: 0 success; 2 bad input (any :class:`~core.errors.CoreError`, an invalid
 configuration, bad arguments) with a one-line message on stderr and no traceback; 1 an
 internal failure (a bug: the one-line message says so; ``sigmaq --traceback ...`` shows the
-traceback).
+traceback); 3 ``serve`` could not start (uvicorn's code, for example the port is in use); 4
+``serve`` found its data directory in use by another server (it changed nothing).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+EXIT_DATA_DIR_IN_USE = 4
 
 _PROGRESS_AFTER = 2.0
 """Seconds before progress lines start (short runs stay quiet) and between two lines."""
@@ -177,10 +179,15 @@ def _report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _serve(args: argparse.Namespace) -> int:
+def _serve(args: argparse.Namespace, err: TextIO) -> int:
+    from service.dirlock import DataDirInUse
     from service.server import serve
 
-    serve(host=args.host, port=args.port, data_dir=args.data_dir)
+    try:
+        serve(host=args.host, port=args.port, data_dir=args.data_dir)
+    except DataDirInUse as error:
+        print(f"sigmaq: error: {error}", file=err)
+        return EXIT_DATA_DIR_IN_USE
     return EXIT_OK
 
 
@@ -210,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv: Arguments without the program name (default ``sys.argv[1:]``).
 
     Returns:
-        The exit code (0 ok, 1 internal failure, 2 bad input).
+        The exit code (0 ok, 1 internal failure, 2 bad input, 4 data directory in use).
     """
     parser = _parser()
     try:
@@ -224,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "report":
             return _report(args)
         if args.command == "serve":
-            return _serve(args)
+            return _serve(args, err)
         return _openapi(args, out)
     except CoreError as error:
         print(f"sigmaq: error: {_one_line(error.message)}", file=err)

@@ -7,6 +7,7 @@ from typing import Any
 
 import uvicorn
 
+from service.dirlock import hold_data_dir
 from service.main import create_app
 from service.settings import Settings
 
@@ -24,6 +25,7 @@ def serve(
     Raises:
         pydantic.ValidationError: The configuration is invalid, for example binding to a
             non-loopback address without API keys, or an unwritable data directory.
+        service.dirlock.DataDirInUse: Another server holds the data directory.
     """
     overrides: dict[str, Any] = {
         key: value
@@ -31,11 +33,13 @@ def serve(
         if value is not None
     }
     settings = Settings(**overrides)
-    app = create_app(settings)
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        access_log=settings.access_log,
-    )
+    # Before create_app: its restart recovery must never run beside a live server.
+    with hold_data_dir(settings.data_dir):
+        app = create_app(settings)
+        uvicorn.run(
+            app,
+            host=settings.host,
+            port=settings.port,
+            log_level="info",
+            access_log=settings.access_log,
+        )

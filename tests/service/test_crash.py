@@ -33,7 +33,8 @@ from tests.service._server import REPO_ROOT, Server, running_server, start_serve
 
 EXAMPLES = REPO_ROOT / "examples"
 WAIT_S = 60.0
-SQLITE_FILES = {"sigmaq.sqlite3", "sigmaq.sqlite3-wal", "sigmaq.sqlite3-shm"}
+# The SQLite files, and the server's lock file (it holds the pid of the server that runs).
+SQLITE_FILES = {"sigmaq.sqlite3", "sigmaq.sqlite3-wal", "sigmaq.sqlite3-shm", ".lock"}
 # A 40 × 40 grid with 3 actions: the full-matrix solve runs for ~3 s on this machine and
 # reports its first iteration after ~0.4 s, so it is surely running when the test kills it
 # (the test waits for a reported iteration before killing). On 20 × 20 it came to finish
