@@ -4,7 +4,10 @@ Starlette's ``request.form()`` would accept the whole body before the handler co
 size limit; here the parser is fed chunk by chunk, the file part is written straight to a
 file, and the limit is enforced while streaming (the request fails with 413 as soon as the
 file grows past it, and the partial file is removed). Text parts (the spec) are kept in
-memory with a small cap. The client's file name is never used for anything.
+memory, so everything else is bounded too (413 as soon as a bound is passed): at most
+:data:`MAX_PARTS` parts and :data:`FIELD_LIMIT` bytes of text parts in all; python-multipart
+bounds each part's headers (8 lines of at most 4 KiB; beyond that the body is malformed, 400).
+The client's file name is never used for anything.
 """
 
 from __future__ import annotations
@@ -18,9 +21,19 @@ from starlette.requests import Request
 
 from service.errors import PayloadTooLarge, ServiceError, UnprocessableRequest
 
-__all__ = ["FIELD_LIMIT", "MalformedUpload", "UnsupportedMediaType", "Upload", "receive_upload"]
+__all__ = [
+    "FIELD_LIMIT",
+    "MAX_PARTS",
+    "MalformedUpload",
+    "UnsupportedMediaType",
+    "Upload",
+    "receive_upload",
+]
 
 FIELD_LIMIT = 1024 * 1024
+"""Largest total size of the text parts of one upload (the spec), in bytes."""
+MAX_PARTS = 8
+"""Most parts an upload may have (it needs two: ``file`` and ``spec``)."""
 # Room for the multipart boundaries, part headers and text fields beyond the file itself.
 _OVERHEAD = FIELD_LIMIT + 64 * 1024
 
@@ -69,12 +82,18 @@ class _Receiver:
         self._name: str | None = None
         self._is_file = False
         self._text = bytearray()
+        self._text_total = 0
+        self._parts = 0
         self.ended = False
 
     def on_end(self) -> None:
         self.ended = True
 
     def on_part_begin(self) -> None:
+        self._parts += 1
+        if self._parts > MAX_PARTS:
+            msg = f"the form has more than {MAX_PARTS} parts; send two: 'file' and 'spec'"
+            raise PayloadTooLarge(msg, limit=MAX_PARTS)
         self._name = None
         self._is_file = False
         self._text = bytearray()
@@ -108,8 +127,12 @@ class _Receiver:
             self.out.write(data[start:end])
             return
         self._text += data[start:end]
-        if len(self._text) > FIELD_LIMIT:
-            msg = f"form field {self._name!r} is larger than {FIELD_LIMIT} bytes"
+        self._text_total += end - start
+        if self._text_total > FIELD_LIMIT:
+            msg = (
+                f"the form's text parts are larger than {FIELD_LIMIT} bytes in all "
+                f"(at part {self._name!r}); the spec is the only text part needed"
+            )
             raise PayloadTooLarge(msg, limit=FIELD_LIMIT)
 
     def on_part_end(self) -> None:
@@ -145,7 +168,8 @@ async def receive_upload(
 
     Raises:
         UnsupportedMediaType: The body is not ``multipart/form-data`` with a boundary.
-        PayloadTooLarge: The file part exceeds ``limit`` (or a text part 1 MiB).
+        PayloadTooLarge: The file part exceeds ``limit``, the text parts
+            :data:`FIELD_LIMIT` or the parts :data:`MAX_PARTS`.
         MalformedUpload: The multipart body is malformed.
     """
     content_type, options = parse_options_header(request.headers.get("content-type"))

@@ -92,7 +92,10 @@ def test_a_declared_length_far_over_the_limit_is_refused_before_reading(tmp_path
 
 def test_a_text_part_is_capped(tmp_path: Path) -> None:
     feed = Feed(_body(b"x", spec="s" * (FIELD_LIMIT + 1)), chunk=65536)
-    msg = f"form field 'spec' is larger than {FIELD_LIMIT} bytes"
+    msg = (
+        f"the form's text parts are larger than {FIELD_LIMIT} bytes in all (at part 'spec'); "
+        "the spec is the only text part needed"
+    )
     with pytest.raises(PayloadTooLarge, match=f"^{re.escape(msg)}$"):
         _receive(feed, tmp_path / "f", limit=10)
 
