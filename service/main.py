@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from service.act_fast_path import ActFastPath
 from service.artifacts import remove_orphans
 from service.auth import require_api_key
+from service.browser_guard import BrowserGuardMiddleware
 from service.docs import install_docs
 from service.errors import install_handlers, problem
 from service.executor import make_executor
@@ -49,7 +50,14 @@ _DESCRIPTION = (
     "endpoint but /healthz needs 'Authorization: Bearer <key>' or 'X-API-Key: <key>'."
 )
 
+_GUARD_RESPONSES: dict[int | str, dict[str, object]] = {
+    403: problem_response(
+        "Host name not allowed (a service without keys answers loopback names only), or a "
+        "state-changing request from a foreign Origin."
+    ),
+}
 _SECURED_RESPONSES: dict[int | str, dict[str, object]] = {
+    **_GUARD_RESPONSES,
     401: problem_response("Missing or invalid API key."),
     422: problem_response("Invalid request or specification."),
 }
@@ -100,8 +108,9 @@ def create_app(settings: Settings) -> FastAPI:
     # Added first, so innermost: metrics and the body cap see its requests too.
     app.add_middleware(ActFastPath, store=store, settings=settings)
     app.add_middleware(BodyLimitMiddleware)
+    app.add_middleware(BrowserGuardMiddleware, settings=settings)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
-    app.include_router(health.router)
+    app.include_router(health.router, responses=_GUARD_RESPONSES)
     secured = [Depends(require_api_key)]
     for router in (datasets.router, models.router, policies.router, jobs.router):
         app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)

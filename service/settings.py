@@ -89,8 +89,22 @@ class Settings(BaseSettings):
         default_factory=list,
         description="Accepted API keys; empty means no authentication (loopback only).",
     )
+    allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description=(
+            "Host names (without port) a service without API keys answers besides localhost, "
+            "127.0.0.0/8 and [::1]; comma-separated. Others get 403 (DNS-rebinding defence)."
+        ),
+    )
+    allowed_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description=(
+            "Origins (scheme://host[:port]) besides the service's own whose POST, PUT, PATCH "
+            "and DELETE requests are accepted; comma-separated. Others get 403."
+        ),
+    )
 
-    @field_validator("api_keys", mode="before")
+    @field_validator("api_keys", "allowed_hosts", "allowed_origins", mode="before")
     @classmethod
     def _split_keys(cls, value: object) -> object:
         if isinstance(value, str):

@@ -149,7 +149,9 @@ def test_the_readme_keeps_the_two_commands_of_the_ci_contract() -> None:
 
 @pytest.fixture
 def client(tmp_path: Path) -> Iterator[TestClient]:
-    settings = Settings(data_dir=tmp_path, executor="thread", workers=1)
+    settings = Settings(
+        data_dir=tmp_path, executor="thread", workers=1, allowed_hosts=["testserver"]
+    )
     with TestClient(create_app(settings)) as test_client:
         yield test_client
 

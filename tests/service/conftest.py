@@ -48,7 +48,13 @@ def chain_log(episodes: int = 12, steps: int = 40, seed: int = 7) -> str:
 
 
 def make_settings(data_dir: Path, **overrides: Any) -> Settings:
-    values: dict[str, Any] = {"data_dir": data_dir, "executor": "thread", "workers": 2}
+    # TestClient sends "Host: testserver", a name a key-less service refuses by default.
+    values: dict[str, Any] = {
+        "data_dir": data_dir,
+        "executor": "thread",
+        "workers": 2,
+        "allowed_hosts": ["testserver"],
+    }
     values.update(overrides)
     return Settings(**values)
 
