@@ -21,6 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.errors import CoreError, EstimationError, LogReadError, SolverError, SpecError
 from core.spec import format_validation_error
+from service.http_contract import allowed_methods
 
 __all__ = [
     "CORE_STATUS",
@@ -224,6 +225,14 @@ def _body_problems(request: Request, exc: RequestValidationError) -> list[str] |
 
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     errors = exc.errors() if isinstance(exc, RequestValidationError) else []
+    if any(e["type"] == "json_invalid" for e in errors):
+        # Not JSON at all is a malformed request (400); JSON that breaks the schema or a rule
+        # between fields is a 422.
+        ctx = next(e.get("ctx", {}) for e in errors if e["type"] == "json_invalid")
+        detail = f"the body is not valid JSON: {ctx.get('error', 'JSON decode error')}"
+        return _response(
+            problem(400, "malformed-json", "Malformed JSON", detail, instance=request.url.path)
+        )
     lines = _body_problems(request, exc) if isinstance(exc, RequestValidationError) else None
     detail = "; ".join(lines) if lines else validation_detail(errors)
     fields: dict[str, Any] = {"errors": _clean_errors(errors)}
@@ -246,7 +255,13 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     detail = str(exc.detail) if isinstance(exc, StarletteHTTPException) else title
     if status == 404 and detail == "Not Found":
         detail = f"no endpoint at {request.url.path!r}; the API lives under /v1 (see /docs)"
-    headers = exc.headers if isinstance(exc, StarletteHTTPException) else None
+    headers = dict(exc.headers or {}) if isinstance(exc, StarletteHTTPException) else {}
+    if status == 405:
+        methods = allowed_methods(request.app, request.url.path)
+        headers["Allow"] = ", ".join(methods)
+        detail = f"{request.method} is not allowed on {request.url.path!r}; allowed: " + (
+            ", ".join(methods)
+        )
     return _response(problem(status, slug, title, detail, instance=request.url.path), headers)
 
 

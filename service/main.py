@@ -22,6 +22,7 @@ from service.browser_guard import BrowserGuardMiddleware
 from service.docs import install_docs
 from service.errors import install_handlers, problem
 from service.executor import make_executor
+from service.http_contract import document_json_bodies
 from service.job_context import WorkerContext
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
@@ -59,7 +60,11 @@ _GUARD_RESPONSES: dict[int | str, dict[str, object]] = {
 _SECURED_RESPONSES: dict[int | str, dict[str, object]] = {
     **_GUARD_RESPONSES,
     401: problem_response("Missing or invalid API key."),
-    422: problem_response("Invalid request or specification."),
+    422: problem_response(
+        "Invalid request or specification: a value breaks the schema, or a rule between "
+        "fields (for example duplicate action values, or a grid that does not match the "
+        "log's state keys)."
+    ),
 }
 
 
@@ -113,6 +118,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(health.router, responses=_GUARD_RESPONSES)
     secured = [Depends(require_api_key)]
     for router in (datasets.router, models.router, policies.router, jobs.router):
+        document_json_bodies(router)
         app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)
     if not open_docs:
 

@@ -140,7 +140,7 @@ CASES: list[tuple[str, str, dict[str, Any], int, str]] = [
     ("a state that is not a list", "ready", _one("x"), 422, "route"),
     ("an unknown field", "ready", _one(extra=1), 422, "route"),
     ("a NaN state", "ready", _raw(b'{"state": [NaN]}'), 422, "route"),
-    ("invalid JSON", "ready", _raw(b'{"state": [1.0'), 422, "route"),
+    ("invalid JSON", "ready", _raw(b'{"state": [1.0'), 400, "route"),
     ("an empty body", "ready", _raw(b""), 422, "route"),
     ("a body that is not JSON", "ready", _raw(b"state=1", "text/plain"), 422, "untouched"),
     ("no API key", "ready", {**_one(), "headers": {"Authorization": ""}}, 401, "route"),

@@ -72,8 +72,10 @@ def test_an_unknown_path_is_a_404_problem(client: TestClient) -> None:
 
 
 def test_a_wrong_method_is_a_405_problem(client: TestClient) -> None:
-    body = problem(client.put("/v1/datasets"), 405)
-    assert body["detail"] == "Method Not Allowed"
+    response = client.put("/v1/datasets")
+    body = problem(response, 405)
+    assert body["detail"] == "PUT is not allowed on '/v1/datasets'; allowed: GET, POST"
+    assert response.headers["allow"] == "GET, POST"
 
 
 def test_an_invalid_log_spec_is_422_listing_every_problem(client: TestClient) -> None:
