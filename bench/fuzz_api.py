@@ -1,0 +1,46 @@
+"""Long schemathesis run against the app's own OpenAPI document, in-process.
+
+The same checks as tests/service/test_fuzz_api.py (no 5xx, documented status codes and content
+types, response-schema conformance), with many more examples per operation and mode, once
+without API keys and once with. Prints the requests sent, the statuses seen and every failure.
+
+    .venv/bin/python bench/fuzz_api.py --max-examples 600
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.service._fuzz import FuzzResult, fuzz_app
+
+
+def main() -> int:
+    """Run both configurations; exit 1 if anything failed."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-examples", type=int, default=600, help="per operation and mode")
+    args = parser.parse_args()
+    failed = False
+    for label, key in (("without keys", ""), ("with keys", "bench-key")):
+        start = time.perf_counter()
+        with tempfile.TemporaryDirectory() as data_dir:
+            result: FuzzResult = fuzz_app(
+                Path(data_dir), max_examples=args.max_examples, api_key=key
+            )
+        seconds = time.perf_counter() - start
+        statuses = ", ".join(f"{code}: {n}" for code, n in sorted(result.statuses.items()))
+        print(f"{label}: {result.requests} requests in {seconds:.0f} s, "
+              f"{len(result.failures)} failures; statuses {statuses}")  # fmt: skip
+        for failure in result.failures:
+            print(f"  FAIL {failure}")
+        failed = failed or bool(result.failures)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
