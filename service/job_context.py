@@ -42,6 +42,7 @@ class WorkerContext:
         chunk_rows: Rows per chunk when reading and fitting logs.
         max_cells: Largest grid (number of cells) a model may have.
         progress_interval: Seconds between progress writes (and cancellation checks).
+        keep_failed_uploads: Keep the upload of a dataset whose parse failed.
     """
 
     db_path: Path
@@ -49,6 +50,7 @@ class WorkerContext:
     chunk_rows: int
     max_cells: int
     progress_interval: float = 0.2
+    keep_failed_uploads: bool = False
 
 
 class ProgressReporter:

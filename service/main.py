@@ -24,6 +24,7 @@ from service.errors import install_handlers, problem
 from service.executor import make_executor
 from service.http_contract import document_json_bodies
 from service.job_context import WorkerContext
+from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
 from service.routes import datasets, health, jobs, models, policies
@@ -75,12 +76,14 @@ def create_app(settings: Settings) -> FastAPI:
     failed = store.recover(INTERRUPTED)
     if failed:
         logger.warning("marked %d interrupted job(s) as failed: %s", len(failed), failed)
+        discard_interrupted(store, settings.data_dir, failed)
     remove_orphans(settings.data_dir, store.all_ids())
     context = WorkerContext(
         db_path=settings.db_path,
         data_dir=settings.data_dir,
         chunk_rows=settings.chunk_rows,
         max_cells=settings.max_cells,
+        keep_failed_uploads=settings.keep_failed_uploads,
     )
     executor = make_executor(context, settings.executor, settings.workers)
 

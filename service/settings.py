@@ -89,6 +89,13 @@ class Settings(BaseSettings):
         default_factory=list,
         description="Accepted API keys; empty means no authentication (loopback only).",
     )
+    keep_failed_uploads: bool = Field(
+        default=False,
+        description=(
+            "Keep the uploaded log of a dataset whose parse failed or was cancelled, for "
+            "diagnosis; by default it is deleted with the failure."
+        ),
+    )
     allowed_hosts: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description=(

@@ -13,6 +13,7 @@ import shutil
 from service.artifacts import resource_dir
 from service.errors import problem_from_exception
 from service.job_context import JobCancelled, ProgressReporter, WorkerContext, cancelled
+from service.leftovers import discard_failed
 from service.resources import TARGET_KIND
 from service.store import Store
 from service.tasks import run_task
@@ -42,14 +43,22 @@ def run_job(context: WorkerContext, job_id: str) -> None:
         summary = run_task(context, job.kind, job.target_id, reporter)
     except JobCancelled:
         store.complete_job(job_id, "cancelled", error=cancelled(job_id))
+        _discard(context, job.kind, job.target_id)
     except Exception as exc:
         body = problem_from_exception(exc, instance=f"/v1/jobs/{job_id}")
         if body["status"] >= 500:
             logger.exception("job %s (%s) failed", job_id, job.kind)
         store.complete_job(job_id, "failed", error=body)
+        _discard(context, job.kind, job.target_id)
     else:
         store.complete_job(job_id, "succeeded", summary=summary)
         kind = TARGET_KIND[job.kind]
         if store.get(kind, job.target_id) is None:
             # Deleted while the job ran: the artifacts just written belong to nothing.
             shutil.rmtree(resource_dir(context.data_dir, kind, job.target_id), ignore_errors=True)
+
+
+def _discard(context: WorkerContext, job_kind: str, target_id: str) -> None:
+    # After the row says "failed": a reader never finds a ready row without its artifacts.
+    keep = context.keep_failed_uploads
+    discard_failed(context.data_dir, job_kind, target_id, keep_upload=keep)
