@@ -308,10 +308,9 @@ def _gram_factor(
 
     Gram–Schmidt over the rows (twice, for orthogonality in floating point): a row whose
     remainder is below ``_GRAM_RTOL`` of a bound on the largest row norm adds no basis
-    vector. The
-    sequences converge geometrically, so the basis stays small (5 vectors for 459 steps on
-    bench/validation.py's plant) and this costs O(T · k · S), where a dense eigensolver of
-    the (T × T) Gram matrix took a second.
+    vector. The sequences converge geometrically, so the basis stays small and this costs
+    O(T · k · S), far less than a dense eigensolver of the (T × T) Gram matrix (figures:
+    bench/README.md, "core.validation").
     """
     root = np.sqrt(col_support)
     n_rows = sum(v.shape[0] for v in shifted)
