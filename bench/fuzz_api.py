@@ -1,10 +1,11 @@
 """Long schemathesis run against the app's own OpenAPI document, in-process.
 
-The same checks as tests/service/test_fuzz_api.py (no 5xx, documented status codes and content
-types, response-schema conformance), with many more examples per operation and mode, once
-without API keys and once with. Prints the requests sent, the statuses seen and every failure.
+The same phases and checks as tests/service/test_fuzz_api.py (no 5xx, documented status codes
+and content types, response-schema conformance), with many more examples per operation, once
+without API keys and once with. Prints the requests sent, by phase and by status, and every
+failure.
 
-    .venv/bin/python bench/fuzz_api.py --max-examples 600
+    .venv/bin/python bench/fuzz_api.py --max-examples 200
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from tests.service._fuzz import FuzzResult, fuzz_app
 def main() -> int:
     """Run both configurations; exit 1 if anything failed."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-examples", type=int, default=600, help="per operation and mode")
+    parser.add_argument("--max-examples", type=int, default=200, help="per operation and phase")
     args = parser.parse_args()
     failed = False
     for label, key in (("without keys", ""), ("with keys", "bench-key")):
@@ -34,11 +35,14 @@ def main() -> int:
             )
         seconds = time.perf_counter() - start
         statuses = ", ".join(f"{code}: {n}" for code, n in sorted(result.statuses.items()))
+        phases = ", ".join(f"{name}: {n}" for name, n in result.phases.items())
         print(f"{label}: {result.requests} requests in {seconds:.0f} s, "
-              f"{len(result.failures)} failures; statuses {statuses}")  # fmt: skip
-        for failure in result.failures:
-            print(f"  FAIL {failure}")
-        failed = failed or bool(result.failures)
+              f"{len(result.failures)} failures, {len(result.errors)} engine errors")  # fmt: skip
+        print(f"  by phase: {phases}")
+        print(f"  by status: {statuses}")
+        for line in [*result.failures, *result.errors]:
+            print(f"  FAIL {line}")
+        failed = failed or bool(result.failures or result.errors)
     return 1 if failed else 0
 
 

@@ -1,32 +1,30 @@
-"""Run schemathesis over every operation of the app's own OpenAPI document, in-process.
+"""Run schemathesis over the app's own OpenAPI document, in-process (ASGI, no network).
 
 Shared by the bounded test (tests/service/test_fuzz_api.py) and the long run
-(bench/fuzz_api.py). Each operation is fuzzed with schema-valid (positive) and schema-breaking
-(negative) data through the ASGI app (no network); the checks are no 5xx, documented status
-codes and content types, and response bodies that match their documented schemas.
+(bench/fuzz_api.py). Schemathesis's engine runs all its phases over every operation: the
+documented examples, coverage (boundary and just-outside values of every constraint), fuzzing
+with schema-valid (positive) and schema-breaking (negative) data, and the stateful phase
+(sequences that follow the responses' links). The checks are: no 5xx, documented status codes
+and content types, and response bodies that match their documented schemas.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import schemathesis
-from hypothesis import HealthCheck, given, settings
-from hypothesis.errors import Unsatisfiable
-from schemathesis import checks
+from schemathesis.engine import events, from_schema
 from schemathesis.generation.modes import GenerationMode
 
 from service.main import create_app
 from tests.service.conftest import make_settings
 
 CHECKS = [
-    checks.not_a_server_error,
-    checks.status_code_conformance,
-    checks.content_type_conformance,
-    checks.response_schema_conformance,
+    "not_a_server_error",
+    "status_code_conformance",
+    "content_type_conformance",
+    "response_schema_conformance",
 ]
 
 
@@ -37,63 +35,51 @@ class FuzzResult:
     Attributes:
         requests: Requests sent.
         statuses: Responses by status code.
-        failures: One line per failing case (operation, mode and the check's message).
+        phases: Requests by schemathesis phase.
+        failures: One line per failed check (operation, phase, check and its message).
+        errors: Errors of the engine itself (a schema it cannot use, a crash).
     """
 
     requests: int = 0
     statuses: dict[int, int] = field(default_factory=dict)
+    phases: dict[str, int] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
 
 
-def fuzz_app(
-    data_dir: Path,
-    *,
-    max_examples: int,
-    api_key: str = "",
-    progress: Callable[[str, FuzzResult], None] | None = None,
-) -> FuzzResult:
+def fuzz_app(data_dir: Path, *, max_examples: int, api_key: str = "") -> FuzzResult:
     """Fuzz a fresh app on ``data_dir`` (with ``api_key`` as its only key, if given)."""
     app = create_app(make_settings(data_dir, api_keys=api_key))
     headers = {"X-API-Key": api_key} if api_key else {}
     try:
         schema = schemathesis.openapi.from_asgi("/openapi.json", app, headers=headers)
+        schema.config.update(headers=headers)
+        schema.config.generation.update(
+            modes=[GenerationMode.POSITIVE, GenerationMode.NEGATIVE], max_examples=max_examples
+        )
+        schema.config.checks.update(included_check_names=CHECKS)
         result = FuzzResult()
-        for operation in schema.get_all_operations():
-            op = operation.ok()
-            for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
-                _fuzz_operation(op, mode, headers, max_examples, result)
-            if progress is not None:
-                progress(op.label, result)
+        for event in from_schema(schema).execute():
+            if isinstance(event, events.ScenarioFinished):
+                _record(event, result)
+            elif isinstance(event, events.FatalError | events.NonFatalError):
+                result.errors.append(repr(event))
         return result
     finally:
         app.state.executor.shutdown()
 
 
-def _fuzz_operation(
-    op: Any, mode: GenerationMode, headers: dict[str, str], max_examples: int, out: FuzzResult
-) -> None:
-    @settings(
-        max_examples=max_examples,
-        deadline=None,
-        suppress_health_check=list(HealthCheck),
-        database=None,
-        derandomize=True,
-    )
-    @given(op.as_strategy(generation_mode=mode))
-    def run(case: schemathesis.Case) -> None:
-        out.requests += 1
-        try:
-            response = case.call_and_validate(checks=CHECKS, headers=headers)
-        except AssertionError as err:  # schemathesis's failures are AssertionError subclasses
-            first = str(err).strip().splitlines()[:3]
-            out.failures.append(f"{op.label} [{mode.value}]: {' / '.join(first)}")
-            return
-        out.statuses[response.status_code] = out.statuses.get(response.status_code, 0) + 1
-
-    try:
-        run()
-    except Unsatisfiable:
-        # Negative data for an operation without parameters or body (GET /healthz): there is
-        # nothing in the request to break.
-        if mode is GenerationMode.POSITIVE:
-            raise
+def _record(event: events.ScenarioFinished, out: FuzzResult) -> None:
+    recorder = event.recorder
+    out.requests += len(recorder.interactions)
+    phase = str(event.phase.value)
+    out.phases[phase] = out.phases.get(phase, 0) + len(recorder.interactions)
+    for interaction in recorder.interactions.values():
+        if interaction.response is not None:
+            code = interaction.response.status_code
+            out.statuses[code] = out.statuses.get(code, 0) + 1
+    for checks in recorder.checks.values():
+        for check in checks:
+            if check.failure_info is not None:
+                message = " / ".join(str(check.failure_info.failure).split("\n")[:3])
+                out.failures.append(f"{event.label} [{phase}] {check.name}: {message}")
