@@ -53,6 +53,7 @@ class WorkerContext:
         progress_interval: Seconds between progress writes (and cancellation checks).
         ingest_memory_bytes: Address space an ingest job may add to its worker process.
         ingest_seconds: Wall-clock limit of parsing one upload.
+        keep_failed_uploads: Keep the upload of a dataset whose parse failed.
     """
 
     db_path: Path
@@ -62,6 +63,7 @@ class WorkerContext:
     progress_interval: float = 0.2
     ingest_memory_bytes: int | None = None
     ingest_seconds: float | None = None
+    keep_failed_uploads: bool = False
 
 
 class ProgressReporter:

@@ -18,10 +18,13 @@ from fastapi.responses import JSONResponse
 from service.act_fast_path import ActFastPath
 from service.artifacts import remove_orphans
 from service.auth import require_api_key
+from service.browser_guard import BrowserGuardMiddleware
 from service.docs import install_docs
 from service.errors import install_handlers, problem
 from service.executor import make_executor
+from service.http_contract import document_json_bodies
 from service.job_context import WorkerContext
+from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
 from service.routes import datasets, health, jobs, models, policies
@@ -49,9 +52,20 @@ _DESCRIPTION = (
     "endpoint but /healthz needs 'Authorization: Bearer <key>' or 'X-API-Key: <key>'."
 )
 
+_GUARD_RESPONSES: dict[int | str, dict[str, object]] = {
+    403: problem_response(
+        "Host name not allowed (a service without keys answers loopback names only), or a "
+        "state-changing request from a foreign Origin."
+    ),
+}
 _SECURED_RESPONSES: dict[int | str, dict[str, object]] = {
+    **_GUARD_RESPONSES,
     401: problem_response("Missing or invalid API key."),
-    422: problem_response("Invalid request or specification."),
+    422: problem_response(
+        "Invalid request or specification: a value breaks the schema, or a rule between "
+        "fields (for example duplicate action values, or a grid that does not match the "
+        "log's state keys)."
+    ),
 }
 
 
@@ -62,6 +76,7 @@ def create_app(settings: Settings) -> FastAPI:
     failed = store.recover(INTERRUPTED)
     if failed:
         logger.warning("marked %d interrupted job(s) as failed: %s", len(failed), failed)
+        discard_interrupted(store, settings.data_dir, failed)
     remove_orphans(settings.data_dir, store.all_ids())
     context = WorkerContext(
         db_path=settings.db_path,
@@ -70,6 +85,7 @@ def create_app(settings: Settings) -> FastAPI:
         max_cells=settings.max_cells,
         ingest_memory_bytes=settings.ingest_memory_bytes,
         ingest_seconds=settings.ingest_seconds,
+        keep_failed_uploads=settings.keep_failed_uploads,
     )
     executor = make_executor(context, settings.executor, settings.workers)
 
@@ -102,10 +118,12 @@ def create_app(settings: Settings) -> FastAPI:
     # Added first, so innermost: metrics and the body cap see its requests too.
     app.add_middleware(ActFastPath, store=store, settings=settings)
     app.add_middleware(BodyLimitMiddleware)
+    app.add_middleware(BrowserGuardMiddleware, settings=settings)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
-    app.include_router(health.router)
+    app.include_router(health.router, responses=_GUARD_RESPONSES)
     secured = [Depends(require_api_key)]
     for router in (datasets.router, models.router, policies.router, jobs.router):
+        document_json_bodies(router)
         app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)
     if not open_docs:
 
