@@ -1,7 +1,7 @@
 """An independent dense reference of the estimators, straight from the paper's eqs. 20–24.
 
 Plain Python loops over the raw transitions (not over the sparse counts), dense numpy arrays
-of shape (S*A, S+1), and the decisions of ``core/estimators.py`` restated from the brief:
+of shape (S*A, S+1), and the decisions of ``core/estimate/`` restated from the brief:
 
 - support K: the S cells, plus the terminal state S only if some transition terminated;
 - Dirichlet: α_k = α·[k ∈ K] + n_k, p = α_k / Σα_k, cov_scale = 1/(Σα_k + 1) (eqs. 21–22);
