@@ -87,7 +87,10 @@ def test_a_second_server_on_the_same_data_dir_exits_4_and_changes_nothing(
             f"sigmaq: error: data directory {str(data_dir)!r} is in use by another sigmaq "
             f"server (pid {first.process.pid}); stop it or choose another --data-dir"
         ]
-        assert job["status"] == "running", job
+        # The second server must not have run restart recovery on the first one's job: it is
+        # still running, or it finished on its own (on a quiet machine the solve can end
+        # before the second process is up); never "failed" as interrupted by a restart.
+        assert job["status"] in ("running", "succeeded"), job
         assert files_before <= files_after
         assert len(answers) == 1
         answer = answers[0]
