@@ -23,6 +23,7 @@ authors' code bootstraps ``n ≤ N∧``: its ``N∧ = 7`` is the paper's (and ou
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -127,12 +128,22 @@ def ramdp(
     return Improvement(policy)
 
 
-def _bootstrapped(model: MLModel, n_wedge: float) -> NDArray[np.bool_]:
+def _spibb(
+    batch: Batch,
+    gamma: float,
+    behaviour: NDArray[np.float64] | None,
+    n_wedge: float,
+    step: Callable[
+        [NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]], NDArray[np.float64]
+    ],
+) -> Improvement:
+    """Policy iteration with a SPIBB improvement ``step(q, π_b, bootstrapped)``."""
     if n_wedge < 0:
         msg = f"n_wedge must be non-negative, got {n_wedge!r}"
         raise ValueError(msg)
-    out: NDArray[np.bool_] = model.counts_table() < n_wedge
-    return out
+    model, pi_b = _setup(batch, behaviour)
+    boot: NDArray[np.bool_] = model.counts_table() < n_wedge
+    return Improvement(policy_iteration(model, gamma, pi_b, lambda q, _pi: step(q, pi_b, boot)))
 
 
 def pi_b_spibb(
@@ -144,11 +155,7 @@ def pi_b_spibb(
     **_: Any,
 ) -> Improvement:
     """Π_b-SPIBB: pairs seen fewer than ``n_wedge`` times keep the behaviour's probability."""
-    model, pi_b = _setup(batch, behaviour)
-    boot = _bootstrapped(model, n_wedge)
-    return Improvement(
-        policy_iteration(model, gamma, pi_b, lambda q, _pi: pi_b_spibb_step(q, pi_b, boot))
-    )
+    return _spibb(batch, gamma, behaviour, n_wedge, pi_b_spibb_step)
 
 
 def pi_leq_b_spibb(
@@ -160,8 +167,4 @@ def pi_leq_b_spibb(
     **_: Any,
 ) -> Improvement:
     """Π≤b-SPIBB: pairs seen fewer than ``n_wedge`` times get at most the behaviour's mass."""
-    model, pi_b = _setup(batch, behaviour)
-    boot = _bootstrapped(model, n_wedge)
-    return Improvement(
-        policy_iteration(model, gamma, pi_b, lambda q, _pi: pi_leq_b_spibb_step(q, pi_b, boot))
-    )
+    return _spibb(batch, gamma, behaviour, n_wedge, pi_leq_b_spibb_step)
