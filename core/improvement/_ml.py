@@ -24,8 +24,9 @@ from numpy.typing import NDArray
 
 from core.counts import TransitionCounts
 from core.errors import SolverError
+from core.improvement._batch import Batch, empirical_behaviour
 
-__all__ = ["MLModel", "policy_iteration"]
+__all__ = ["MLModel", "fit_reference", "policy_iteration"]
 
 #: A policy-improvement step: ``(Q (S, A), previous policy (S, A)) → policy (S, A)``.
 Improve = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
@@ -132,3 +133,15 @@ def policy_iteration(
         q_old = q
     msg = f"policy iteration did not settle in {max_iterations} iterations"
     raise SolverError(msg)
+
+
+def fit_reference(
+    batch: Batch, behaviour: NDArray[np.float64] | None
+) -> tuple[MLModel, NDArray[np.float64]]:
+    """The ML model of the batch and π_b (given, or :func:`empirical_behaviour`), checked."""
+    model = MLModel.from_counts(batch.counts())
+    pi_b = empirical_behaviour(batch) if behaviour is None else np.asarray(behaviour, float)
+    if pi_b.shape != (batch.n_states, batch.n_actions):
+        msg = f"behaviour must have shape {(batch.n_states, batch.n_actions)!r}, got {pi_b.shape!r}"
+        raise ValueError(msg)
+    return model, pi_b

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from core.improvement._batch import Batch, Improvement, empirical_behaviour
-from core.improvement._ml import MLModel, policy_iteration
+from core.improvement._batch import Batch, Improvement
+from core.improvement._ml import fit_reference, policy_iteration
 
 __all__ = ["approx_soft_spibb", "approx_soft_spibb_step", "pair_errors"]
 
@@ -100,8 +100,7 @@ def approx_soft_spibb(
     if epsilon < 0:
         msg = f"epsilon must be non-negative, got {epsilon!r}"
         raise ValueError(msg)
-    model = MLModel.from_counts(batch.counts())
-    pi_b = empirical_behaviour(batch) if behaviour is None else np.asarray(behaviour, float)
+    model, pi_b = fit_reference(batch, behaviour)
     errors = pair_errors(model.counts_table(), delta)
     policy = policy_iteration(
         model, gamma, pi_b, lambda q, prev: approx_soft_spibb_step(q, prev, pi_b, errors, epsilon)

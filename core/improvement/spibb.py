@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from core.improvement._batch import Batch, Improvement, empirical_behaviour
-from core.improvement._ml import MLModel, policy_iteration
+from core.improvement._batch import Batch, Improvement
+from core.improvement._ml import fit_reference, policy_iteration
 
 __all__ = [
     "basic_rl",
@@ -44,17 +44,6 @@ __all__ = [
 
 # The reference code's pseudo-count for unvisited pairs in RaMDP's penalty.
 _RAMDP_UNVISITED = 1e-5
-
-
-def _setup(
-    batch: Batch, behaviour: NDArray[np.float64] | None
-) -> tuple[MLModel, NDArray[np.float64]]:
-    model = MLModel.from_counts(batch.counts())
-    pi_b = empirical_behaviour(batch) if behaviour is None else np.asarray(behaviour, float)
-    if pi_b.shape != (batch.n_states, batch.n_actions):
-        msg = f"behaviour must have shape {(batch.n_states, batch.n_actions)!r}, got {pi_b.shape!r}"
-        raise ValueError(msg)
-    return model, pi_b
 
 
 def greedy_step(q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -99,7 +88,7 @@ def basic_rl(
     batch: Batch, *, gamma: float, behaviour: NDArray[np.float64] | None = None, **_: Any
 ) -> Improvement:
     """The greedy optimal policy of the maximum-likelihood model (no safety)."""
-    model, pi_b = _setup(batch, behaviour)
+    model, pi_b = fit_reference(batch, behaviour)
     return Improvement(policy_iteration(model, gamma, pi_b, lambda q, _pi: greedy_step(q)))
 
 
@@ -122,7 +111,7 @@ def ramdp(
     if kappa < 0:
         msg = f"kappa must be non-negative, got {kappa!r}"
         raise ValueError(msg)
-    model, pi_b = _setup(batch, behaviour)
+    model, pi_b = fit_reference(batch, behaviour)
     reward = model.r - kappa / np.sqrt(np.maximum(model.n, _RAMDP_UNVISITED))
     policy = policy_iteration(model, gamma, pi_b, lambda q, _pi: greedy_step(q), reward=reward)
     return Improvement(policy)
@@ -141,7 +130,7 @@ def _spibb(
     if n_wedge < 0:
         msg = f"n_wedge must be non-negative, got {n_wedge!r}"
         raise ValueError(msg)
-    model, pi_b = _setup(batch, behaviour)
+    model, pi_b = fit_reference(batch, behaviour)
     boot: NDArray[np.bool_] = model.counts_table() < n_wedge
     return Improvement(policy_iteration(model, gamma, pi_b, lambda q, _pi: step(q, pi_b, boot)))
 
