@@ -102,6 +102,12 @@ class Batch:
             n_actions=self.n_actions,
         )
 
+    def action_counts(self) -> NDArray[np.float64]:
+        """Logged transitions per (cell, action), shape ``(S, A)``."""
+        n = np.zeros((self.n_states, self.n_actions))
+        np.add.at(n, (self.state, self.action), 1.0)
+        return n
+
     def select(self, mask: ArrayLike) -> Batch:
         """The transitions where ``mask`` (shape ``(N,)``) is true, in the same order."""
         m = np.asarray(mask, dtype=bool)
@@ -127,8 +133,7 @@ def empirical_behaviour(batch: Batch) -> NDArray[np.float64]:
     Returns:
         Shape ``(S, A)``; rows sum to 1.
     """
-    n = np.zeros((batch.n_states, batch.n_actions))
-    np.add.at(n, (batch.state, batch.action), 1.0)
+    n = batch.action_counts()
     pooled = n.sum(axis=0) + (batch.n_transitions == 0)  # an empty log: uniform
     visits = n.sum(axis=1, keepdims=True)
     out: NDArray[np.float64] = np.where(

@@ -302,7 +302,7 @@ def guaranteed_improvements(
 
     # In deferred cells the operators act: their given policy, else the log's estimate of it.
     full_behaviour = empirical_behaviour(batch) if behaviour is None else np.asarray(behaviour)
-    visits = _pair_visits(batch)
+    visits = batch.action_counts()
     return [_decide(scored, xi, full_behaviour, visits, n_states=batch.n_states) for xi in xis]
 
 
@@ -425,7 +425,7 @@ def _operators(
     Returns:
         ``(π, n)``: shapes ``(S, A)`` and ``(S,)``.
     """
-    n = _pair_visits(batch)
+    n = batch.action_counts()
     hat = empirical_behaviour(batch)
     visits = n.sum(axis=1)
     if behaviour is None:
@@ -433,12 +433,6 @@ def _operators(
     given = np.asarray(behaviour, dtype=np.float64)
     covered = np.all((given == 0) | (n > 0), axis=1)
     return np.where(covered[:, None], given, hat), np.where(covered, np.inf, visits)
-
-
-def _pair_visits(batch: Batch) -> NDArray[np.float64]:
-    n = np.zeros((batch.n_states, batch.n_actions))
-    np.add.at(n, (batch.state, batch.action), 1.0)
-    return n
 
 
 def _start_distribution(batch: Batch) -> NDArray[np.float64]:

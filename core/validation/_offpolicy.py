@@ -91,8 +91,7 @@ def smoothed_behaviour(batch: Batch) -> NDArray[np.float64]:
     Returns:
         Shape ``(S, A)``; rows sum to 1.
     """
-    n = np.zeros((batch.n_states, batch.n_actions))
-    np.add.at(n, (batch.state, batch.action), 1.0)
+    n = batch.action_counts()
     pooled = (n.sum(axis=0) + 1.0) / (batch.n_transitions + batch.n_actions)
     out: NDArray[np.float64] = (n + pooled) / (n.sum(axis=1, keepdims=True) + 1.0)
     return out
