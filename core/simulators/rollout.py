@@ -105,16 +105,7 @@ def _continuing(
         if terminal[n]:
             s = int(np.searchsorted(start_cdf, rng.random(), side="right"))
             ep += 1
-    return Batch.from_arrays(
-        state,
-        action,
-        rewards[action, state, nxt],
-        nxt,
-        terminal[nxt],
-        episode,
-        n_states=sim.n_states,
-        n_actions=sim.n_actions,
-    )
+    return _batch(sim, rewards, terminal, state, action, nxt, episode)
 
 
 def _episodes(
@@ -142,13 +133,26 @@ def _episodes(
     ep, state, action, nxt = (np.concatenate(c) for c in zip(*columns, strict=True))
     order = np.argsort(ep, kind="stable")  # steps were appended in time order
     ep, state, action, nxt = ep[order], state[order], action[order], nxt[order]
+    return _batch(sim, rewards, terminal, state, action, nxt, ep)
+
+
+def _batch(
+    sim: Simulator,
+    rewards: NDArray[np.float64],
+    terminal: NDArray[np.bool_],
+    state: NDArray[np.int64],
+    action: NDArray[np.int64],
+    nxt: NDArray[np.int64],
+    episode: NDArray[np.int64],
+) -> Batch:
+    """The sampled steps as a batch, with the expected reward of each transition."""
     return Batch.from_arrays(
         state,
         action,
         rewards[action, state, nxt],
         nxt,
         terminal[nxt],
-        ep,
+        episode,
         n_states=sim.n_states,
         n_actions=sim.n_actions,
     )
