@@ -5,7 +5,7 @@ and content types, response-schema conformance), with many more examples per ope
 without API keys and once with. Prints the requests sent, by phase and by status, and every
 failure.
 
-    .venv/bin/python bench/fuzz_api.py --max-examples 200
+    .venv/bin/python bench/fuzz_api.py --max-examples 200 [--keys with]
 """
 
 from __future__ import annotations
@@ -25,9 +25,14 @@ def main() -> int:
     """Run both configurations; exit 1 if anything failed."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-examples", type=int, default=200, help="per operation and phase")
+    parser.add_argument(
+        "--keys", choices=("both", "without", "with"), default="both", help="which configurations"
+    )
     args = parser.parse_args()
     failed = False
-    for label, key in (("without keys", ""), ("with keys", "bench-key")):
+    configurations = {"without": ("without keys", ""), "with": ("with keys", "bench-key")}
+    chosen = configurations.values() if args.keys == "both" else [configurations[args.keys]]
+    for label, key in chosen:
         start = time.perf_counter()
         with tempfile.TemporaryDirectory() as data_dir:
             result: FuzzResult = fuzz_app(
