@@ -347,14 +347,15 @@ class Store:
         return _resource(rows[0]) if rows else None
 
     def list_resources(
-        self, kind: Kind, *, offset: int, limit: int
+        self, kind: Kind, *, offset: int, limit: int, status: str | None = None
     ) -> tuple[list[ResourceRow], int]:
-        """A page of resources of ``kind`` (oldest first) and the total count."""
+        """A page of resources of ``kind`` (oldest first; only ``status`` if given), the count."""
+        where = "WHERE kind = ? AND status = COALESCE(?, status)"
         rows = self._read(
-            "SELECT * FROM resources WHERE kind = ? ORDER BY created_at, id LIMIT ? OFFSET ?",
-            (kind, limit, offset),
+            f"SELECT * FROM resources {where} ORDER BY created_at, id LIMIT ? OFFSET ?",
+            (kind, status, limit, offset),
         )
-        count = self._read("SELECT COUNT(*) AS n FROM resources WHERE kind = ?", (kind,))[0]["n"]
+        count = self._read(f"SELECT COUNT(*) AS n FROM resources {where}", (kind, status))[0]["n"]
         return [_resource(r) for r in rows], int(count)
 
     def dependents(self, resource_id: str) -> list[ResourceRow]:
@@ -387,12 +388,16 @@ class Store:
         rows = self._read("SELECT * FROM jobs WHERE id = ?", (job_id,))
         return _job(rows[0]) if rows else None
 
-    def list_jobs(self, *, offset: int, limit: int) -> tuple[list[JobRow], int]:
-        """A page of jobs (oldest first) and the total count."""
+    def list_jobs(
+        self, *, offset: int, limit: int, status: str | None = None
+    ) -> tuple[list[JobRow], int]:
+        """A page of jobs (oldest first; only ``status`` if given) and their total count."""
+        where = "WHERE status = COALESCE(?, status)"
         rows = self._read(
-            "SELECT * FROM jobs ORDER BY created_at, id LIMIT ? OFFSET ?", (limit, offset)
+            f"SELECT * FROM jobs {where} ORDER BY created_at, id LIMIT ? OFFSET ?",
+            (status, limit, offset),
         )
-        count = self._read("SELECT COUNT(*) AS n FROM jobs")[0]["n"]
+        count = self._read(f"SELECT COUNT(*) AS n FROM jobs {where}", (status,))[0]["n"]
         return [_job(r) for r in rows], int(count)
 
     def job_counts(self) -> dict[str, int]:
