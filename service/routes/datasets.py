@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 from service import catalog
 from service.convert import dataset_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
 from service.preview import preview_table
 from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
@@ -78,9 +79,13 @@ async def create_dataset(
 
 
 @router.get("", response_model=DatasetsPublic)
-def list_datasets(store: StoreDep, page: PageDep) -> DatasetsPublic:
+def list_datasets(
+    store: StoreDep, page: PageDep, status: ResourceStatusDep = None
+) -> DatasetsPublic:
     """List datasets, oldest first."""
-    rows, count = store.list_resources("dataset", offset=page.offset, limit=page.limit)
+    rows, count = store.list_resources(
+        "dataset", offset=page.offset, limit=page.limit, status=status
+    )
     return DatasetsPublic(data=[dataset_public(r) for r in rows], count=count)
 
 

@@ -9,6 +9,7 @@ from fastapi import APIRouter, status
 from service.convert import job_public
 from service.deps import ExecutorDep, PageDep, StoreDep
 from service.errors import Conflict, NotFound
+from service.filters import JobStatusDep
 from service.schemas import JobPublic, JobsPublic, problem_response
 from service.store import TERMINAL
 
@@ -18,9 +19,9 @@ _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: problem_response("No job wit
 
 
 @router.get("", response_model=JobsPublic)
-def list_jobs(store: StoreDep, page: PageDep) -> JobsPublic:
+def list_jobs(store: StoreDep, page: PageDep, status: JobStatusDep = None) -> JobsPublic:
     """List jobs, oldest first."""
-    rows, count = store.list_jobs(offset=page.offset, limit=page.limit)
+    rows, count = store.list_jobs(offset=page.offset, limit=page.limit, status=status)
     return JobsPublic(data=[job_public(r) for r in rows], count=count)
 
 

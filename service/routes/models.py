@@ -10,6 +10,7 @@ from service import catalog
 from service.convert import model_public
 from service.coverage import model_coverage
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.filters import ResourceStatusDep
 from service.fitting import accept_model
 from service.schemas import CellsCoverage, ModelCreate, ModelPublic, ModelsPublic, problem_response
 
@@ -48,9 +49,9 @@ async def create_model(
 
 
 @router.get("", response_model=ModelsPublic)
-def list_models(store: StoreDep, page: PageDep) -> ModelsPublic:
+def list_models(store: StoreDep, page: PageDep, status: ResourceStatusDep = None) -> ModelsPublic:
     """List models, oldest first."""
-    rows, count = store.list_resources("model", offset=page.offset, limit=page.limit)
+    rows, count = store.list_resources("model", offset=page.offset, limit=page.limit, status=status)
     return ModelsPublic(data=[model_public(r) for r in rows], count=count)
 
 

@@ -16,6 +16,7 @@ from core.report import Report
 from service import catalog, solving
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.filters import ResourceStatusDep
 from service.schemas import (
     ActionsPublic,
     ActRequest,
@@ -55,9 +56,13 @@ def create_policy(body: PolicyCreate, store: StoreDep, executor: ExecutorDep) ->
 
 
 @router.get("", response_model=PoliciesPublic)
-def list_policies(store: StoreDep, page: PageDep) -> PoliciesPublic:
+def list_policies(
+    store: StoreDep, page: PageDep, status: ResourceStatusDep = None
+) -> PoliciesPublic:
     """List policies (their requests and states), oldest first."""
-    rows, count = store.list_resources("policy", offset=page.offset, limit=page.limit)
+    rows, count = store.list_resources(
+        "policy", offset=page.offset, limit=page.limit, status=status
+    )
     return PoliciesPublic(data=[policy_public(r) for r in rows], count=count)
 
 
