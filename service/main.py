@@ -27,6 +27,7 @@ from service.job_context import WorkerContext
 from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
+from service.operation_ids import camel_case_operation_id
 from service.routes import datasets, health, jobs, models, policies
 from service.schemas import problem_response
 from service.settings import Settings
@@ -106,6 +107,7 @@ def create_app(settings: Settings) -> FastAPI:
         openapi_url="/openapi.json" if open_docs else None,
         docs_url=None,  # install_docs serves them without a CDN
         redoc_url=None,
+        generate_unique_id_function=camel_case_operation_id,
     )
     if open_docs:
         install_docs(app)

@@ -15,7 +15,7 @@ from service.schemas import Health, problem_response
 router = APIRouter(tags=["operations"])
 
 
-@router.get("/healthz", response_model=Health)
+@router.get("/healthz", response_model=Health, operation_id="getHealth")
 async def healthz(store: StoreDep) -> Health:
     """Report that the service is up and its database answers."""
     # Async: a one-row SQLite read is cheaper on the event loop than a thread-pool hop.
@@ -24,6 +24,7 @@ async def healthz(store: StoreDep) -> Health:
 
 @router.get(
     "/metrics",
+    operation_id="getMetrics",
     response_class=Response,
     responses={
         200: {"content": {CONTENT_TYPE_LATEST: {}}, "description": "Prometheus text."},

@@ -66,7 +66,9 @@ def list_policies(
     return PoliciesPublic(data=[policy_public(r) for r in rows], count=count)
 
 
-@router.get("/{policy_id}", response_model=Report, responses=_NOT_READY)
+@router.get(
+    "/{policy_id}", response_model=Report, responses=_NOT_READY, operation_id="getPolicyReport"
+)
 def get_policy(policy_id: str, store: StoreDep, settings: SettingsDep) -> Response:
     """Get the policy's report (the same Report that 'sigmaq solve' writes)."""
     body = solving.report_bytes(store, settings.data_dir, policy_id)
@@ -109,7 +111,12 @@ def get_policy_table(
     return solving.policy_json(store, settings.data_dir, policy_id)
 
 
-@router.post("/{policy_id}/act", response_model=ActionsPublic, responses=_NOT_READY)
+@router.post(
+    "/{policy_id}/act",
+    response_model=ActionsPublic,
+    responses=_NOT_READY,
+    operation_id="actOnPolicy",
+)
 async def act_on_states(
     policy_id: str, body: ActRequest, store: StoreDep, settings: SettingsDep
 ) -> Response:
