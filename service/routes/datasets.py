@@ -11,6 +11,7 @@ from service.convert import dataset_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
+from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
 from service.preview import preview_table
 from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
 
@@ -52,7 +53,12 @@ _UPLOAD_BODY: dict[str, Any] = {
     status_code=status.HTTP_201_CREATED,
     openapi_extra=_UPLOAD_BODY,
     responses={
-        202: {"model": DatasetPublic, "description": "Large upload stored; parsing as a job."},
+        201: {"headers": CREATED_HEADERS},
+        202: {
+            "model": DatasetPublic,
+            "description": "Large upload stored; parsing as a job.",
+            "headers": ACCEPTED_HEADERS,
+        },
         400: problem_response("Malformed multipart body."),
         413: problem_response("The file exceeds the upload limit."),
         415: problem_response("The body is not multipart/form-data."),
@@ -73,8 +79,7 @@ async def create_dataset(
         executor=executor,
         context=request.app.state.context,
     )
-    if row.status == "processing":
-        response.status_code = status.HTTP_202_ACCEPTED
+    resource_location(response, row)
     return dataset_public(row)
 
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Response, status
 
 from service.convert import job_public
 from service.deps import ExecutorDep, PageDep, StoreDep
 from service.errors import Conflict, NotFound
 from service.filters import JobStatusDep
+from service.locations import ACCEPTED_HEADERS, job_location
 from service.schemas import JobPublic, JobsPublic, problem_response
 from service.store import TERMINAL
 
@@ -40,10 +41,11 @@ def get_job(job_id: str, executor: ExecutorDep) -> JobPublic:
     status_code=status.HTTP_202_ACCEPTED,
     responses={
         **_NOT_FOUND,
+        202: {"headers": ACCEPTED_HEADERS},
         409: problem_response("The job has already ended."),
     },
 )
-def cancel_job(job_id: str, executor: ExecutorDep) -> JobPublic:
+def cancel_job(job_id: str, response: Response, executor: ExecutorDep) -> JobPublic:
     """Cancel a job; a running job stops at its next progress report."""
     row = executor.status(job_id)
     if row is None:
@@ -51,5 +53,6 @@ def cancel_job(job_id: str, executor: ExecutorDep) -> JobPublic:
     if row.status in TERMINAL:
         msg = f"job {job_id!r} has already ended ({row.status}); there is nothing to cancel"
         raise Conflict(msg, job_status=row.status)
-    cancelled = executor.cancel(job_id)
-    return job_public(cancelled or row)
+    cancelled = executor.cancel(job_id) or row
+    job_location(response, job_id, cancelled.status)
+    return job_public(cancelled)

@@ -12,6 +12,7 @@ from service.coverage import model_coverage
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.filters import ResourceStatusDep
 from service.fitting import accept_model
+from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
 from service.schemas import CellsCoverage, ModelCreate, ModelPublic, ModelsPublic, problem_response
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
@@ -27,7 +28,12 @@ _NOT_FOUND: dict[int | str, dict[str, Any]] = {
     status_code=status.HTTP_201_CREATED,
     responses={
         **_NOT_FOUND,
-        202: {"model": ModelPublic, "description": "Large dataset; the fit runs as a job."},
+        201: {"headers": CREATED_HEADERS},
+        202: {
+            "model": ModelPublic,
+            "description": "Large dataset; the fit runs as a job.",
+            "headers": ACCEPTED_HEADERS,
+        },
         409: problem_response("The dataset is not parsed (yet)."),
     },
 )
@@ -43,8 +49,7 @@ async def create_model(
     row = await accept_model(
         body, store=store, settings=settings, executor=executor, context=request.app.state.context
     )
-    if row.status == "processing":
-        response.status_code = status.HTTP_202_ACCEPTED
+    resource_location(response, row)
     return model_public(row)
 
 

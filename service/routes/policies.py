@@ -17,6 +17,7 @@ from service import catalog, solving
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.filters import ResourceStatusDep
+from service.locations import ACCEPTED_HEADERS, job_location
 from service.schemas import (
     ActionsPublic,
     ActRequest,
@@ -45,13 +46,17 @@ _NOT_READY: dict[int | str, dict[str, Any]] = {
     response_model=PolicyAccepted,
     status_code=status.HTTP_202_ACCEPTED,
     responses={
+        202: {"headers": ACCEPTED_HEADERS},
         404: problem_response("No model with this id."),
         409: problem_response("The model is not fitted (yet)."),
     },
 )
-def create_policy(body: PolicyCreate, store: StoreDep, executor: ExecutorDep) -> PolicyAccepted:
+def create_policy(
+    body: PolicyCreate, response: Response, store: StoreDep, executor: ExecutorDep
+) -> PolicyAccepted:
     """Queue a solve for a certain-optimal policy (a list of ξ gives the Fig. 2 curve)."""
     row = solving.accept_policy(body, store=store, executor=executor)
+    job_location(response, row.job_id or "", "queued")
     return PolicyAccepted(id=row.id, job_id=row.job_id or "", status=row.status)
 
 
