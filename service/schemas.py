@@ -400,8 +400,8 @@ class PolicyTableRow(CellPolicy):
 class PolicyTable(_Schema):
     """The policy table: one row per (ξ, cell), solutions in request order."""
 
-    data: list[PolicyTableRow] = Field(description="The rows.")
-    count: int = Field(description="Number of rows.", examples=[36])
+    data: list[PolicyTableRow] = Field(description="The rows (of this page).")
+    count: int = Field(description="Rows that match the filters, before paging.", examples=[36])
 
 
 class ActRequest(_Schema):

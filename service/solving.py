@@ -8,7 +8,7 @@ from pathlib import Path
 from core.errors import SpecError
 from core.grid import Grid
 from core.pipeline import PolicyLookup
-from core.report import Report, policy_table
+from core.report import Report
 from core.serving import Suggestion
 from core.spec import StatesStart
 from service import catalog
@@ -20,8 +20,6 @@ from service.schemas import (
     ActRequest,
     ActResult,
     PolicyCreate,
-    PolicyTable,
-    PolicyTableRow,
 )
 from service.store import ResourceRow, Store, new_id
 from service.tasks import load_grid, load_report, load_report_bytes
@@ -29,8 +27,7 @@ from service.tasks import load_grid, load_report, load_report_bytes
 __all__ = [
     "accept_policy",
     "policy_actions",
-    "policy_csv",
-    "policy_json",
+    "ready_report",
     "report_bytes",
     "report_html",
 ]
@@ -113,18 +110,10 @@ def report_html(store: Store, data_dir: Path, policy_id: str) -> str:
     return _html(data_dir, policy_id)
 
 
-def policy_json(store: Store, data_dir: Path, policy_id: str) -> PolicyTable:
-    """The policy table as JSON rows, one per (ξ, cell)."""
+def ready_report(store: Store, data_dir: Path, policy_id: str) -> Report:
+    """The parsed report of a solved policy (for the table and the filtered report)."""
     _ready(store, policy_id)
-    report = _report(data_dir, policy_id)
-    rows = [PolicyTableRow(xi=s.xi, **c.model_dump()) for s in report.solutions for c in s.cells]
-    return PolicyTable(data=rows, count=len(rows))
-
-
-def policy_csv(store: Store, data_dir: Path, policy_id: str) -> str:
-    """The policy table as CSV text (:func:`core.report.policy_table`)."""
-    _ready(store, policy_id)
-    return policy_table(_report(data_dir, policy_id))
+    return _report(data_dir, policy_id)
 
 
 def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:

@@ -16,8 +16,9 @@ from core.report import Report
 from service import catalog, solving
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
-from service.filters import ResourceStatusDep
+from service.filters import CellFilterDep, ResourceStatusDep
 from service.locations import ACCEPTED_HEADERS, job_location
+from service.policy_exports import PARQUET_MEDIA_TYPE, select, table_csv, table_json, table_parquet
 from service.schemas import (
     ActionsPublic,
     ActRequest,
@@ -74,9 +75,19 @@ def list_policies(
 @router.get(
     "/{policy_id}", response_model=Report, responses=_NOT_READY, operation_id="getPolicyReport"
 )
-def get_policy(policy_id: str, store: StoreDep, settings: SettingsDep) -> Response:
-    """Get the policy's report (the same Report that 'sigmaq solve' writes)."""
-    body = solving.report_bytes(store, settings.data_dir, policy_id)
+def get_policy(
+    policy_id: str, store: StoreDep, settings: SettingsDep, cells: CellFilterDep
+) -> Response:
+    """Get the policy's report (the same Report that 'sigmaq solve' writes).
+
+    With ?xi=, ?visited=, ?offset= or ?limit=, each solution's cells are cut to the rows the
+    table would show for the same query.
+    """
+    if cells.is_everything:
+        body = solving.report_bytes(store, settings.data_dir, policy_id)
+    else:
+        report = solving.ready_report(store, settings.data_dir, policy_id)
+        body = select(report, cells)[0].model_dump_json().encode()
     return Response(body, media_type="application/json")
 
 
@@ -99,21 +110,40 @@ def get_policy_status(policy_id: str, store: StoreDep) -> PolicyPublic:
 @router.get(
     "/{policy_id}/table",
     response_model=PolicyTable,
-    responses={**_NOT_READY, 200: {"content": {"text/csv": {}}}},
+    responses={
+        **_NOT_READY,
+        200: {
+            "content": {
+                "text/csv": {},
+                PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+            }
+        },
+    },
 )
 def get_policy_table(
     policy_id: str,
     store: StoreDep,
     settings: SettingsDep,
+    cells: CellFilterDep,
     format: Annotated[
-        Literal["json", "csv"], Query(description="'json' (default) or 'csv'.")
+        Literal["json", "csv", "parquet"],
+        Query(description="'json' (default), 'csv' or 'parquet'."),
     ] = "json",
 ) -> Response | PolicyTable:
-    """Get the policy table, one row per (ξ, cell), as JSON or CSV."""
+    """Get the policy table, one row per (ξ, cell), as JSON, CSV or Parquet.
+
+    ?xi= keeps one solution of a sweep and ?visited= the cells with (or without) data; ?offset=
+    and ?limit= page the rows (without a limit, every row). 'count' is the number of rows
+    that match, before paging.
+    """
+    report = solving.ready_report(store, settings.data_dir, policy_id)
     if format == "csv":
-        text = solving.policy_csv(store, settings.data_dir, policy_id)
-        return Response(text, media_type="text/csv; charset=utf-8")
-    return solving.policy_json(store, settings.data_dir, policy_id)
+        return Response(table_csv(report, cells), media_type="text/csv; charset=utf-8")
+    if format == "parquet":
+        disposition = {"Content-Disposition": f'attachment; filename="{policy_id}.parquet"'}
+        body = table_parquet(report, cells)
+        return Response(body, media_type=PARQUET_MEDIA_TYPE, headers=disposition)
+    return table_json(report, cells)
 
 
 @router.post(
