@@ -8,10 +8,12 @@ from fastapi import APIRouter, Query, Request, Response, status
 
 from service import catalog
 from service.convert import dataset_public
+from service.dataset_download import TableFormat, dataset_table
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
 from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
+from service.policy_exports import PARQUET_MEDIA_TYPE
 from service.preview import preview_table
 from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
 
@@ -117,6 +119,34 @@ def preview_dataset(
     """Show the first rows of the dataset's canonical table."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
     return preview_table(settings.data_dir, dataset_id, rows)
+
+
+@router.get(
+    "/{dataset_id}/table",
+    response_class=Response,
+    responses={
+        **_NOT_FOUND,
+        200: {
+            "description": "The table: Parquet (the canonical file) or CSV (the same columns).",
+            "content": {
+                PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                "text/csv": {"schema": {"type": "string"}},
+            },
+        },
+        409: problem_response("The dataset is not parsed (yet)."),
+    },
+)
+def get_dataset_table(
+    dataset_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    format: Annotated[
+        TableFormat, Query(description="'parquet' (default) or 'csv'.", examples=["parquet"])
+    ] = "parquet",
+) -> Response:
+    """Download the dataset's canonical transition table (one row per logged step)."""
+    catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
+    return dataset_table(settings.data_dir, dataset_id, format)
 
 
 @router.delete(

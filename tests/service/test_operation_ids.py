@@ -17,6 +17,7 @@ EXPECTED = {
     ("get", "/v1/datasets/{dataset_id}"): "getDataset",
     ("delete", "/v1/datasets/{dataset_id}"): "deleteDataset",
     ("get", "/v1/datasets/{dataset_id}/preview"): "previewDataset",
+    ("get", "/v1/datasets/{dataset_id}/table"): "getDatasetTable",
     ("get", "/v1/jobs"): "listJobs",
     ("get", "/v1/jobs/{job_id}"): "getJob",
     ("delete", "/v1/jobs/{job_id}"): "cancelJob",

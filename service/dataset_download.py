@@ -1,0 +1,61 @@
+"""Download of a dataset's canonical transition table: the Parquet the ingest wrote, or CSV.
+
+The Parquet file is sent from disk as it is. The CSV is written from the Parquet file one
+batch at a time while it streams, so neither form holds the whole table in memory.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Literal
+
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+from fastapi import Response
+from fastapi.responses import FileResponse, StreamingResponse
+
+from service.artifacts import TABLE, resource_dir
+from service.policy_exports import PARQUET_MEDIA_TYPE
+
+__all__ = ["CSV_BATCH_ROWS", "TableFormat", "dataset_table"]
+
+TableFormat = Literal["parquet", "csv"]
+
+CSV_BATCH_ROWS = 65_536
+"""Rows converted to CSV at a time (a few MB of text for a wide table)."""
+
+
+def _csv_chunks(path: Path) -> Iterator[bytes]:
+    with pq.ParquetFile(path) as parquet:
+        schema = parquet.schema_arrow
+        batches = parquet.iter_batches(batch_size=CSV_BATCH_ROWS)
+        first = True
+        for batch in batches:
+            out = io.BytesIO()
+            pacsv.write_csv(batch, out, pacsv.WriteOptions(include_header=first))
+            first = False
+            yield out.getvalue()
+    if first:  # no rows: the header alone
+        out = io.BytesIO()
+        pacsv.write_csv(schema.empty_table(), out)
+        yield out.getvalue()
+
+
+def dataset_table(data_dir: Path, dataset_id: str, fmt: TableFormat) -> Response:
+    """The dataset's table as a download (``Content-Disposition: attachment``).
+
+    Args:
+        data_dir: The service's data directory.
+        dataset_id: A parsed (ready) dataset.
+        fmt: ``parquet`` (the canonical file, byte for byte) or ``csv`` (the same columns).
+    """
+    path = resource_dir(data_dir, "dataset", dataset_id) / TABLE
+    name = f"{dataset_id}.{fmt}"
+    if fmt == "parquet":
+        return FileResponse(path, media_type=PARQUET_MEDIA_TYPE, filename=name)
+    disposition = {"Content-Disposition": f'attachment; filename="{name}"'}
+    return StreamingResponse(
+        _csv_chunks(path), media_type="text/csv; charset=utf-8", headers=disposition
+    )
