@@ -17,6 +17,7 @@ from fastapi import Response
 from fastapi.responses import FileResponse, StreamingResponse
 
 from service.artifacts import TABLE, resource_dir
+from service.etags import etag_of, matches, not_modified
 from service.policy_exports import PARQUET_MEDIA_TYPE
 
 __all__ = ["CSV_BATCH_ROWS", "TableFormat", "dataset_table"]
@@ -43,19 +44,29 @@ def _csv_chunks(path: Path) -> Iterator[bytes]:
         yield out.getvalue()
 
 
-def dataset_table(data_dir: Path, dataset_id: str, fmt: TableFormat) -> Response:
-    """The dataset's table as a download (``Content-Disposition: attachment``).
+def dataset_table(
+    data_dir: Path, dataset_id: str, fmt: TableFormat, if_none_match: str | None
+) -> Response:
+    """The dataset's table as a download (``Content-Disposition: attachment``), or a 304.
 
     Args:
         data_dir: The service's data directory.
         dataset_id: A parsed (ready) dataset.
         fmt: ``parquet`` (the canonical file, byte for byte) or ``csv`` (the same columns).
+        if_none_match: The request's ``If-None-Match`` header, if any.
     """
     path = resource_dir(data_dir, "dataset", dataset_id) / TABLE
+    stat = path.stat()
+    # The file is written once; its id, size and time identify it without reading it.
+    etag = etag_of(f"{dataset_id}:{stat.st_size}:{stat.st_mtime_ns}:{fmt}".encode())
+    if matches(if_none_match, etag):
+        return not_modified(etag)
     name = f"{dataset_id}.{fmt}"
     if fmt == "parquet":
-        return FileResponse(path, media_type=PARQUET_MEDIA_TYPE, filename=name)
-    disposition = {"Content-Disposition": f'attachment; filename="{name}"'}
+        return FileResponse(
+            path, media_type=PARQUET_MEDIA_TYPE, filename=name, headers={"ETag": etag}
+        )
+    headers = {"Content-Disposition": f'attachment; filename="{name}"', "ETag": etag}
     return StreamingResponse(
-        _csv_chunks(path), media_type="text/csv; charset=utf-8", headers=disposition
+        _csv_chunks(path), media_type="text/csv; charset=utf-8", headers=headers
     )

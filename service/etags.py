@@ -16,12 +16,12 @@ from typing import Annotated, Any
 from fastapi import Header, Response, status
 
 __all__ = [
-    "ETAG_RESPONSES",
     "IfNoneMatchDep",
     "etag_of",
     "matches",
     "not_modified",
     "tagged",
+    "with_etag",
 ]
 
 IfNoneMatchDep = Annotated[
@@ -35,18 +35,20 @@ IfNoneMatchDep = Annotated[
     ),
 ]
 
-ETAG_RESPONSES: dict[int | str, dict[str, Any]] = {
-    200: {
-        "headers": {
-            "ETag": {
-                "description": "Entity tag of this representation (send it as If-None-Match).",
-                "schema": {"type": "string"},
-            }
-        }
-    },
-    304: {"description": "Not modified: If-None-Match names this representation's tag."},
+_ETAG_HEADER = {
+    "description": "Entity tag of this representation (send it back in If-None-Match).",
+    "schema": {"type": "string"},
 }
-"""The OpenAPI entries of a route with an ETag: the header on 200, and the 304."""
+
+
+def with_etag(responses: dict[int | str, dict[str, Any]]) -> dict[int | str, dict[str, Any]]:
+    """``responses`` (OpenAPI entries of a route) plus the ETag header on 200 and the 304."""
+    ok = responses.get(200, {})
+    return {
+        **responses,
+        200: {**ok, "headers": {**ok.get("headers", {}), "ETag": _ETAG_HEADER}},
+        304: {"description": "Not modified: If-None-Match names this representation's tag."},
+    }
 
 
 def etag_of(data: bytes) -> str:

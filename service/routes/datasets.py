@@ -10,6 +10,7 @@ from service import catalog
 from service.convert import dataset_public
 from service.dataset_download import TableFormat, dataset_table
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.etags import IfNoneMatchDep, with_etag
 from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
 from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
@@ -124,17 +125,19 @@ def preview_dataset(
 @router.get(
     "/{dataset_id}/table",
     response_class=Response,
-    responses={
-        **_NOT_FOUND,
-        200: {
-            "description": "The table: Parquet (the canonical file) or CSV (the same columns).",
-            "content": {
-                PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
-                "text/csv": {"schema": {"type": "string"}},
+    responses=with_etag(
+        {
+            **_NOT_FOUND,
+            200: {
+                "description": "The table: Parquet (the canonical file) or CSV (same columns).",
+                "content": {
+                    PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                    "text/csv": {"schema": {"type": "string"}},
+                },
             },
-        },
-        409: problem_response("The dataset is not parsed (yet)."),
-    },
+            409: problem_response("The dataset is not parsed (yet)."),
+        }
+    ),
 )
 def get_dataset_table(
     dataset_id: str,
@@ -143,10 +146,11 @@ def get_dataset_table(
     format: Annotated[
         TableFormat, Query(description="'parquet' (default) or 'csv'.", examples=["parquet"])
     ] = "parquet",
+    if_none_match: IfNoneMatchDep = None,
 ) -> Response:
     """Download the dataset's canonical transition table (one row per logged step)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
-    return dataset_table(settings.data_dir, dataset_id, format)
+    return dataset_table(settings.data_dir, dataset_id, format, if_none_match)
 
 
 @router.delete(

@@ -16,6 +16,7 @@ from core.report import Report
 from service import catalog, solving
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.etags import IfNoneMatchDep, tagged, with_etag
 from service.filters import CellFilterDep, ResourceStatusDep
 from service.locations import ACCEPTED_HEADERS, job_location
 from service.policy_exports import PARQUET_MEDIA_TYPE, select, table_csv, table_json, table_parquet
@@ -73,10 +74,17 @@ def list_policies(
 
 
 @router.get(
-    "/{policy_id}", response_model=Report, responses=_NOT_READY, operation_id="getPolicyReport"
+    "/{policy_id}",
+    response_model=Report,
+    responses=with_etag(_NOT_READY),
+    operation_id="getPolicyReport",
 )
 def get_policy(
-    policy_id: str, store: StoreDep, settings: SettingsDep, cells: CellFilterDep
+    policy_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    cells: CellFilterDep,
+    if_none_match: IfNoneMatchDep = None,
 ) -> Response:
     """Get the policy's report (the same Report that 'sigmaq solve' writes).
 
@@ -88,17 +96,20 @@ def get_policy(
     else:
         report = solving.ready_report(store, settings.data_dir, policy_id)
         body = select(report, cells)[0].model_dump_json().encode()
-    return Response(body, media_type="application/json")
+    return tagged(body, "application/json", if_none_match)
 
 
 @router.get(
     "/{policy_id}/report.html",
     response_class=HTMLResponse,
-    responses={**_NOT_READY, 200: {"content": {"text/html": {}}}},
+    responses=with_etag({**_NOT_READY, 200: {"content": {"text/html": {}}}}),
 )
-def get_policy_report_html(policy_id: str, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
+def get_policy_report_html(
+    policy_id: str, store: StoreDep, settings: SettingsDep, if_none_match: IfNoneMatchDep = None
+) -> Response:
     """Get the policy's report as one self-contained HTML page (inline SVG plots, no CDN)."""
-    return HTMLResponse(solving.report_html(store, settings.data_dir, policy_id))
+    page = solving.report_html(store, settings.data_dir, policy_id).encode()
+    return tagged(page, "text/html; charset=utf-8", if_none_match)
 
 
 @router.get("/{policy_id}/status", response_model=PolicyPublic, responses=_NOT_FOUND)
@@ -110,15 +121,17 @@ def get_policy_status(policy_id: str, store: StoreDep) -> PolicyPublic:
 @router.get(
     "/{policy_id}/table",
     response_model=PolicyTable,
-    responses={
-        **_NOT_READY,
-        200: {
-            "content": {
-                "text/csv": {},
-                PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
-            }
-        },
-    },
+    responses=with_etag(
+        {
+            **_NOT_READY,
+            200: {
+                "content": {
+                    "text/csv": {},
+                    PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                }
+            },
+        }
+    ),
 )
 def get_policy_table(
     policy_id: str,
@@ -129,7 +142,8 @@ def get_policy_table(
         Literal["json", "csv", "parquet"],
         Query(description="'json' (default), 'csv' or 'parquet'."),
     ] = "json",
-) -> Response | PolicyTable:
+    if_none_match: IfNoneMatchDep = None,
+) -> Response:
     """Get the policy table, one row per (ξ, cell), as JSON, CSV or Parquet.
 
     ?xi= keeps one solution of a sweep and ?visited= the cells with (or without) data; ?offset=
@@ -138,12 +152,14 @@ def get_policy_table(
     """
     report = solving.ready_report(store, settings.data_dir, policy_id)
     if format == "csv":
-        return Response(table_csv(report, cells), media_type="text/csv; charset=utf-8")
+        text = table_csv(report, cells).encode()
+        return tagged(text, "text/csv; charset=utf-8", if_none_match)
     if format == "parquet":
         disposition = {"Content-Disposition": f'attachment; filename="{policy_id}.parquet"'}
         body = table_parquet(report, cells)
-        return Response(body, media_type=PARQUET_MEDIA_TYPE, headers=disposition)
-    return table_json(report, cells)
+        return tagged(body, PARQUET_MEDIA_TYPE, if_none_match, disposition)
+    rows = table_json(report, cells).model_dump_json().encode()
+    return tagged(rows, "application/json", if_none_match)
 
 
 @router.post(
