@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import threading
+from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Literal, Protocol
@@ -48,10 +49,20 @@ class JobExecutor(Protocol):
 
 
 class PoolJobExecutor:
-    """Runs jobs on a :class:`concurrent.futures.Executor` (process pool or thread pool)."""
+    """Runs jobs on a :class:`concurrent.futures.Executor` (process pool or thread pool).
 
-    def __init__(self, context: WorkerContext, kind: Literal["process", "thread"], workers: int):
+    ``on_done`` is called with the row of every job the pool ran or dropped, once it ended.
+    """
+
+    def __init__(
+        self,
+        context: WorkerContext,
+        kind: Literal["process", "thread"],
+        workers: int,
+        on_done: Callable[[JobRow], None] | None = None,
+    ):
         self._context = context
+        self._on_done = on_done
         self._kind = kind
         self._workers = workers
         self._store = Store(context.db_path)
@@ -85,6 +96,12 @@ class PoolJobExecutor:
     def _done(self, job_id: str, future: Future[None]) -> None:
         with self._lock:
             self._futures.pop(job_id, None)
+        self._record_end(job_id, future)
+        row = self._store.get_job(job_id) if self._on_done is not None else None
+        if row is not None and self._on_done is not None:
+            self._on_done(row)
+
+    def _record_end(self, job_id: str, future: Future[None]) -> None:
         if future.cancelled():
             self._store.complete_job(job_id, "cancelled", error=cancelled(job_id))
             return
@@ -130,7 +147,10 @@ class PoolJobExecutor:
 
 
 def make_executor(
-    context: WorkerContext, kind: Literal["process", "thread"], workers: int
+    context: WorkerContext,
+    kind: Literal["process", "thread"],
+    workers: int,
+    on_done: Callable[[JobRow], None] | None = None,
 ) -> JobExecutor:
     """The configured executor (``process`` by default, ``thread`` for tests)."""
-    return PoolJobExecutor(context, kind, workers)
+    return PoolJobExecutor(context, kind, workers, on_done)

@@ -88,7 +88,8 @@ def create_app(settings: Settings) -> FastAPI:
         ingest_seconds=settings.ingest_seconds,
         keep_failed_uploads=settings.keep_failed_uploads,
     )
-    executor = make_executor(context, settings.executor, settings.workers)
+    metrics = Metrics(store)
+    executor = make_executor(context, settings.executor, settings.workers, metrics.observe_job)
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:
@@ -114,7 +115,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.settings = settings
     app.state.store = store
     app.state.executor = executor
-    app.state.metrics = Metrics(store)
+    app.state.metrics = metrics
     app.state.context = context
     install_handlers(app)
     # Added first, so innermost: metrics and the body cap see its requests too.

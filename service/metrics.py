@@ -1,23 +1,39 @@
-"""Prometheus metrics: requests, latencies, jobs and queue length, in one registry per app.
+"""Prometheus metrics of the service and its process, in one registry per app.
 
-A registry per app (not the process-global default) lets several apps live in one process
-(tests) without clashing metric names. Job figures are read from the store at scrape time, so
-they count the work of every worker process.
+Requests and their latencies, jobs by status and the queue length, job durations and queue
+waits, and the process and garbage-collector collectors. A registry per app (not the
+process-global default) lets several apps live in one process (tests) without clashing metric
+names. Job counts are read from the store at scrape time, so they count the work of every
+worker process. The job duration and queue wait histograms are observed by the executor when
+a job ends (:meth:`Metrics.observe_job`), from the times the worker wrote into the job's row:
+the worker may be another process, with no registry.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from datetime import datetime
 
-from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest
+from prometheus_client import (
+    CollectorRegistry,
+    Counter,
+    GCCollector,
+    Histogram,
+    ProcessCollector,
+    generate_latest,
+)
 from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.store import Store
+from service.store import JobRow, Store
 
-__all__ = ["Metrics", "MetricsMiddleware"]
+__all__ = ["JOB_SECONDS_BUCKETS", "Metrics", "MetricsMiddleware"]
+
+JOB_SECONDS_BUCKETS = (0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30, 60, 120, 300, 600, 1800, 3600)
+"""Histogram buckets of job durations and queue waits, seconds: an inline-sized fit takes
+tens of milliseconds, a boiler sweep about a minute, a large solve can take an hour."""
 
 
 class _JobCollector(Collector):
@@ -52,7 +68,34 @@ class Metrics:
             ["method", "route"],
             registry=self.registry,
         )
+        self.job_duration = Histogram(
+            "sigmaq_job_duration_seconds",
+            "Time from a worker picking a job up to its end, seconds, by job kind and outcome.",
+            ["kind", "status"],
+            buckets=JOB_SECONDS_BUCKETS,
+            registry=self.registry,
+        )
+        self.queue_wait = Histogram(
+            "sigmaq_job_queue_wait_seconds",
+            "Time a job waited for a worker, seconds, by job kind.",
+            ["kind"],
+            buckets=JOB_SECONDS_BUCKETS,
+            registry=self.registry,
+        )
         self.registry.register(_JobCollector(store))
+        ProcessCollector(registry=self.registry)
+        GCCollector(registry=self.registry)
+
+    def observe_job(self, job: JobRow) -> None:
+        """Record an ended job's queue wait and duration (a job that never started: neither)."""
+        if job.started_at is None:
+            return
+        started = datetime.fromisoformat(job.started_at)
+        waited = (started - datetime.fromisoformat(job.created_at)).total_seconds()
+        self.queue_wait.labels(job.kind).observe(max(waited, 0.0))
+        if job.finished_at is not None:
+            ran = (datetime.fromisoformat(job.finished_at) - started).total_seconds()
+            self.job_duration.labels(job.kind, job.status).observe(max(ran, 0.0))
 
     def render(self) -> bytes:
         """The Prometheus text exposition of every metric."""
