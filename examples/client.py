@@ -1,7 +1,9 @@
 """The whole SigmaQ flow over HTTP with httpx, on the paper's Table 1 data.
 
 Upload the log, fit a model, solve a ξ = 1 policy, read its report and table, ask it for
-actions, then delete everything again. Run it against a running service (``make serve``):
+actions, then delete everything again. Work that runs as a job is followed through the
+answer's ``Location``, as often as its ``Retry-After`` asks. Run it against a running service
+(``make serve``):
 
     .venv/bin/python examples/client.py [--url http://127.0.0.1:8000] [--api-key KEY]
 """
@@ -9,9 +11,11 @@ actions, then delete everything again. Run it against a running service (``make 
 from __future__ import annotations
 
 import argparse
+import email.utils
 import json
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -20,18 +24,50 @@ import httpx
 EXAMPLES = Path(__file__).resolve().parent
 
 
-def wait(client: httpx.Client, job_id: str, timeout: float = 120.0) -> None:
-    """Poll ``GET /v1/jobs/{job_id}`` until the job succeeds; raise if it fails or times out."""
+# A service that sends no Retry-After (or an unusable one) is asked again after this long;
+# a very long Retry-After is cut to the longest pause, so that the timeout still applies.
+DEFAULT_PAUSE_S = 1.0
+LONGEST_PAUSE_S = 30.0
+
+
+def pause(response: httpx.Response) -> float:
+    """Seconds to wait before asking again, from the answer's ``Retry-After`` (RFC 9110).
+
+    The API sends whole seconds; the HTTP-date form is honoured too.
+    """
+    value = response.headers.get("Retry-After")
+    if value is None:
+        return DEFAULT_PAUSE_S
+    try:
+        seconds = float(value)
+    except ValueError:
+        try:
+            when = email.utils.parsedate_to_datetime(value)
+        except (TypeError, ValueError):
+            return DEFAULT_PAUSE_S
+        seconds = (when - datetime.now(UTC)).total_seconds()
+    return min(max(seconds, 0.0), LONGEST_PAUSE_S)
+
+
+def wait(client: httpx.Client, accepted: httpx.Response, timeout: float = 120.0) -> None:
+    """Follow a 202 answer to its job until the job succeeds; raise if it fails or times out.
+
+    The job is at the answer's ``Location``; every look waits as long as the previous answer's
+    ``Retry-After`` says.
+    """
+    location = accepted.headers["Location"]
     deadline = time.monotonic() + timeout
+    answer = accepted
     while time.monotonic() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}").raise_for_status().json()
+        time.sleep(pause(answer))
+        answer = client.get(location).raise_for_status()
+        job = answer.json()
         if job["status"] == "succeeded":
             return
         if job["status"] in ("failed", "cancelled"):
-            msg = f"job {job_id} ended {job['status']}: {job['error']}"
+            msg = f"job {job['id']} ended {job['status']}: {job['error']}"
             raise RuntimeError(msg)
-        time.sleep(0.2)
-    msg = f"job {job_id} did not finish within {timeout} s"
+    msg = f"the job at {location} did not finish within {timeout} s"
     raise TimeoutError(msg)
 
 
@@ -39,7 +75,7 @@ def ready(client: httpx.Client, response: httpx.Response) -> dict[str, Any]:
     """The resource of a 201 answer, or of a 202 answer once its job has succeeded."""
     body: dict[str, Any] = response.raise_for_status().json()
     if response.status_code == 202:
-        wait(client, body["job_id"])
+        wait(client, response)
     return body
 
 
@@ -55,9 +91,9 @@ def run(client: httpx.Client, out: TextIO = sys.stdout) -> dict[str, Any]:
     dataset = ready(client, answer)
     model_request = {"dataset_id": dataset["id"], **{k: spec[k] for k in ("grid", "estimator")}}
     model = ready(client, client.post("/v1/models", json=model_request))
-    accepted = client.post("/v1/policies", json={"model_id": model["id"], **spec["solve"]})
-    policy = accepted.raise_for_status().json()
-    wait(client, policy["job_id"])
+    policy = ready(
+        client, client.post("/v1/policies", json={"model_id": model["id"], **spec["solve"]})
+    )
     report: dict[str, Any] = client.get(f"/v1/policies/{policy['id']}").raise_for_status().json()
     summary = report["solutions"][0]["summary"]
     solved = summary["solved"]

@@ -15,7 +15,13 @@ from service.catalog import RETRY_AFTER
 from service.resources import KINDS
 from service.store import TERMINAL, ResourceRow
 
-__all__ = ["ACCEPTED_HEADERS", "CREATED_HEADERS", "job_location", "resource_location"]
+__all__ = [
+    "ACCEPTED_HEADERS",
+    "CREATED_HEADERS",
+    "RETRY_AFTER_HEADER",
+    "job_location",
+    "resource_location",
+]
 
 _LOCATION = {
     "description": "The URL of the created resource.",
@@ -25,15 +31,15 @@ _JOB_LOCATION = {
     "description": "The URL of the job to poll (GET /v1/jobs/{job_id}).",
     "schema": {"type": "string", "examples": ["/v1/jobs/jb_5e0c1d2f3a4b5c6d"]},
 }
-_RETRY_AFTER = {
-    "description": "Seconds to wait before polling the job (while it has not ended).",
+RETRY_AFTER_HEADER: dict[str, Any] = {
+    "description": "Seconds to wait before asking again (while the job has not ended).",
     "schema": {"type": "integer", "examples": [1]},
 }
 
 CREATED_HEADERS: dict[str, Any] = {"Location": _LOCATION}
 """The ``headers`` of a documented 201 response."""
 
-ACCEPTED_HEADERS: dict[str, Any] = {"Location": _JOB_LOCATION, "Retry-After": _RETRY_AFTER}
+ACCEPTED_HEADERS: dict[str, Any] = {"Location": _JOB_LOCATION, "Retry-After": RETRY_AFTER_HEADER}
 """The ``headers`` of a documented 202 response."""
 
 

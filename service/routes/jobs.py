@@ -6,11 +6,12 @@ from typing import Any
 
 from fastapi import APIRouter, Response, status
 
+from service.catalog import RETRY_AFTER
 from service.convert import job_public
 from service.deps import ExecutorDep, PageDep, StoreDep
 from service.errors import Conflict, NotFound
 from service.filters import JobStatusDep
-from service.locations import ACCEPTED_HEADERS, job_location
+from service.locations import ACCEPTED_HEADERS, RETRY_AFTER_HEADER, job_location
 from service.schemas import JobPublic, JobsPublic, problem_response
 from service.store import TERMINAL
 
@@ -26,12 +27,18 @@ def list_jobs(store: StoreDep, page: PageDep, status: JobStatusDep = None) -> Jo
     return JobsPublic(data=[job_public(r) for r in rows], count=count)
 
 
-@router.get("/{job_id}", response_model=JobPublic, responses=_NOT_FOUND)
-def get_job(job_id: str, executor: ExecutorDep) -> JobPublic:
+@router.get(
+    "/{job_id}",
+    response_model=JobPublic,
+    responses={**_NOT_FOUND, 200: {"headers": {"Retry-After": RETRY_AFTER_HEADER}}},
+)
+def get_job(job_id: str, response: Response, executor: ExecutorDep) -> JobPublic:
     """Get a job's status, progress, solver iteration and residual, or its error."""
     row = executor.status(job_id)
     if row is None:
         raise NotFound(f"no job with id {job_id!r}")
+    if row.status not in TERMINAL:
+        response.headers.update(RETRY_AFTER)
     return job_public(row)
 
 

@@ -73,6 +73,9 @@ def test_a_202_points_at_its_job_and_says_when_to_look_again(jobs_client: TestCl
     assert policy.status_code == 202
     assert policy.headers["location"] == f"/v1/jobs/{policy.json()['job_id']}"
     assert policy.headers["retry-after"] == "1"
+    assert wait_job(jobs_client, policy.json()["job_id"])["status"] == "succeeded"
+    ended = jobs_client.get(policy.headers["location"])
+    assert "retry-after" not in ended.headers
 
 
 def test_cancelling_a_waiting_job_points_at_it_and_asks_to_poll(client: TestClient) -> None:
@@ -97,6 +100,8 @@ def test_cancelling_a_waiting_job_points_at_it_and_asks_to_poll(client: TestClie
         ),
         job,
     )
+    waiting = client.get(f"/v1/jobs/{job.id}")
+    assert (waiting.json()["status"], waiting.headers["retry-after"]) == ("queued", "1")
     response = client.delete(f"/v1/jobs/{job.id}")
     assert response.status_code == 202, response.text
     assert response.json()["cancel_requested"] is True
