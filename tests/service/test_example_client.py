@@ -2,20 +2,36 @@
 
 from __future__ import annotations
 
+import importlib.util
 import io
 from collections.abc import Iterator
 from datetime import UTC, datetime, timedelta
 from email.utils import format_datetime
+from types import ModuleType
 from typing import Any
 
 import httpx
 import numpy as np
 import pytest
 
-from tests.service._server import Server, running_server
-from tests.test_readme import PAPER_ATOL, PAPER_PI_A1, load_client
+from tests.service._server import REPO_ROOT, Server, running_server
 
-CLIENT = load_client()
+
+def _load_client() -> ModuleType:
+    spec = importlib.util.spec_from_file_location(
+        "sigmaq_example_client_retry", REPO_ROOT / "examples" / "client.py"
+    )
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+CLIENT = _load_client()
+# The paper's Table 1, row ξ = 1: π(1, a1) ≈ 0.61 and π(2, a1) ≈ 0.78.
+PAPER_PI_A1 = [0.61, 0.78]
+PAPER_ATOL = 0.03
 
 
 def test_the_client_waits_as_long_as_each_answer_asks(monkeypatch: pytest.MonkeyPatch) -> None:
