@@ -8,8 +8,13 @@ from fastapi import APIRouter, Query, Request, Response, status
 
 from service import catalog
 from service.convert import dataset_public
+from service.dataset_download import TableFormat, dataset_table
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.etags import IfNoneMatchDep, with_etag
+from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
+from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
+from service.policy_exports import PARQUET_MEDIA_TYPE
 from service.preview import preview_table
 from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
 
@@ -51,7 +56,12 @@ _UPLOAD_BODY: dict[str, Any] = {
     status_code=status.HTTP_201_CREATED,
     openapi_extra=_UPLOAD_BODY,
     responses={
-        202: {"model": DatasetPublic, "description": "Large upload stored; parsing as a job."},
+        201: {"headers": CREATED_HEADERS},
+        202: {
+            "model": DatasetPublic,
+            "description": "Large upload stored; parsing as a job.",
+            "headers": ACCEPTED_HEADERS,
+        },
         400: problem_response("Malformed multipart body."),
         413: problem_response("The file exceeds the upload limit."),
         415: problem_response("The body is not multipart/form-data."),
@@ -72,15 +82,18 @@ async def create_dataset(
         executor=executor,
         context=request.app.state.context,
     )
-    if row.status == "processing":
-        response.status_code = status.HTTP_202_ACCEPTED
+    resource_location(response, row)
     return dataset_public(row)
 
 
 @router.get("", response_model=DatasetsPublic)
-def list_datasets(store: StoreDep, page: PageDep) -> DatasetsPublic:
+def list_datasets(
+    store: StoreDep, page: PageDep, status: ResourceStatusDep = None
+) -> DatasetsPublic:
     """List datasets, oldest first."""
-    rows, count = store.list_resources("dataset", offset=page.offset, limit=page.limit)
+    rows, count = store.list_resources(
+        "dataset", offset=page.offset, limit=page.limit, status=status
+    )
     return DatasetsPublic(data=[dataset_public(r) for r in rows], count=count)
 
 
@@ -107,6 +120,37 @@ def preview_dataset(
     """Show the first rows of the dataset's canonical table."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
     return preview_table(settings.data_dir, dataset_id, rows)
+
+
+@router.get(
+    "/{dataset_id}/table",
+    response_class=Response,
+    responses=with_etag(
+        {
+            **_NOT_FOUND,
+            200: {
+                "description": "The table: Parquet (the canonical file) or CSV (same columns).",
+                "content": {
+                    PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                    "text/csv": {"schema": {"type": "string"}},
+                },
+            },
+            409: problem_response("The dataset is not parsed (yet)."),
+        }
+    ),
+)
+def get_dataset_table(
+    dataset_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    format: Annotated[
+        TableFormat, Query(description="'parquet' (default) or 'csv'.", examples=["parquet"])
+    ] = "parquet",
+    if_none_match: IfNoneMatchDep = None,
+) -> Response:
+    """Download the dataset's canonical transition table (one row per logged step)."""
+    catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
+    return dataset_table(settings.data_dir, dataset_id, format, if_none_match)
 
 
 @router.delete(
