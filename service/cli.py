@@ -19,6 +19,7 @@ from typing import Any, TextIO
 import pydantic
 
 from core.errors import CoreError
+from service.pydantic_text import error_message
 
 __all__ = ["main"]
 
@@ -172,7 +173,7 @@ def _report(args: argparse.Namespace) -> int:
         where = ".".join(map(str, first["loc"])) or "the document"
         msg = (
             f"{str(args.report)!r} is not a SigmaQ report ({error.error_count()} problem(s); "
-            f"{where}: {first['msg']})"
+            f"{where}: {error_message(first)})"
         )
         raise CoreError(msg, file=str(args.report)) from None
     _write(args.html, render_report(report, source=args.report.name))
@@ -239,7 +240,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except pydantic.ValidationError as error:
         # A model-level check (the bind refusal) has an empty location: print the message only.
         problems = "; ".join(
-            f"{'.'.join(map(str, e['loc']))}: {e['msg']}" if e["loc"] else e["msg"]
+            f"{'.'.join(map(str, e['loc']))}: {error_message(e)}" if e["loc"] else error_message(e)
             for e in error.errors()
         )
         print(f"sigmaq: error: invalid configuration: {problems}", file=err)

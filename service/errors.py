@@ -22,6 +22,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from core.errors import CoreError, EstimationError, LogReadError, SolverError, SpecError
 from core.spec import format_validation_error
 from service.http_contract import allowed_methods
+from service.pydantic_text import error_message
 
 __all__ = [
     "CORE_STATUS",
@@ -184,12 +185,12 @@ def _location(loc: tuple[Any, ...] | list[Any]) -> str:
 
 def validation_detail(errors: Any) -> str:
     """One sentence per pydantic error: ``location: message``, joined by ``; ``."""
-    return "; ".join(f"{_location(e['loc'])}: {e['msg']}" for e in errors)
+    return "; ".join(f"{_location(e['loc'])}: {error_message(e)}" for e in errors)
 
 
 def _clean_errors(errors: Any) -> list[dict[str, Any]]:
     # pydantic's ``ctx``/``input`` may hold exceptions or bytes; keep what is JSON-safe.
-    return [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in errors]
+    return [{"loc": list(e["loc"]), "msg": error_message(e), "type": e["type"]} for e in errors]
 
 
 def _response(body: dict[str, Any], headers: Mapping[str, str] | None = None) -> JSONResponse:

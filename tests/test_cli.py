@@ -235,6 +235,6 @@ def test_serve_refusing_a_public_bind_without_keys_says_why_in_one_line(
     code = main(["serve", "--host", "0.0.0.0", "--data-dir", str(tmp_path)])
     assert code == 2
     assert capsys.readouterr().err == (
-        "sigmaq: error: invalid configuration: Value error, refusing to bind to '0.0.0.0' "
-        "without API keys: set SIGMAQ_API_KEYS (comma-separated) or bind to 127.0.0.1\n"
+        "sigmaq: error: invalid configuration: refusing to bind to '0.0.0.0' without "
+        "API keys: set SIGMAQ_API_KEYS (comma-separated) or bind to 127.0.0.1\n"
     )
