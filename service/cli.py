@@ -3,8 +3,9 @@
 Exit codes: 0 success; 2 bad input (any :class:`~core.errors.CoreError`, an invalid
 configuration, bad arguments) with a one-line message on stderr and no traceback; 1 an
 internal failure (a bug: the one-line message says so; ``sigmaq --traceback ...`` shows the
-traceback); 3 ``serve`` could not start (uvicorn's code, for example the port is in use); 4
-``serve`` found its data directory in use by another server (it changed nothing).
+traceback); 3 ``serve`` could not start: the port is in use (a one-line message that says how
+to pick another), or uvicorn failed to start (its own code); 4 ``serve`` found its data
+directory in use by another server (it changed nothing); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
+EXIT_CANNOT_START = 3
 EXIT_DATA_DIR_IN_USE = 4
 
 _PROGRESS_AFTER = 2.0
@@ -182,10 +184,14 @@ def _report(args: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace, err: TextIO) -> int:
     from service.dirlock import DataDirInUse
+    from service.ports import PortInUse
     from service.server import serve
 
     try:
         serve(host=args.host, port=args.port, data_dir=args.data_dir)
+    except PortInUse as error:
+        print(f"sigmaq: error: {error}", file=err)
+        return EXIT_CANNOT_START
     except DataDirInUse as error:
         print(f"sigmaq: error: {error}", file=err)
         return EXIT_DATA_DIR_IN_USE
@@ -218,7 +224,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv: Arguments without the program name (default ``sys.argv[1:]``).
 
     Returns:
-        The exit code (0 ok, 1 internal failure, 2 bad input, 4 data directory in use).
+        The exit code (0 ok, 1 internal failure, 2 bad input, 3 port in use, 4 data directory in
+        use, 130 interrupted).
     """
     parser = _parser()
     try:

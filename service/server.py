@@ -9,6 +9,7 @@ import uvicorn
 
 from service.dirlock import hold_data_dir
 from service.main import create_app
+from service.ports import check_port_free
 from service.settings import Settings
 
 __all__ = ["serve"]
@@ -26,6 +27,7 @@ def serve(
         pydantic.ValidationError: The configuration is invalid, for example binding to a
             non-loopback address without API keys, or an unwritable data directory.
         service.dirlock.DataDirInUse: Another server holds the data directory.
+        service.ports.PortInUse: The port is in use (nothing but the lock file is written).
     """
     overrides: dict[str, Any] = {
         key: value
@@ -35,6 +37,7 @@ def serve(
     settings = Settings(**overrides)
     # Before create_app: its restart recovery must never run beside a live server.
     with hold_data_dir(settings.data_dir):
+        check_port_free(settings.host, settings.port)
         app = create_app(settings)
         uvicorn.run(
             app,
