@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Response, status
 
+from service.catalog import RETRY_AFTER
 from service.convert import job_public
 from service.deps import ExecutorDep, PageDep, StoreDep
 from service.errors import Conflict, NotFound
@@ -25,11 +26,16 @@ def list_jobs(store: StoreDep, page: PageDep) -> JobsPublic:
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses=_NOT_FOUND)
-def get_job(job_id: str, executor: ExecutorDep) -> JobPublic:
-    """Get a job's status, progress, solver iteration and residual, or its error."""
+def get_job(job_id: str, executor: ExecutorDep, response: Response) -> JobPublic:
+    """Get a job's status, progress, solver iteration and residual, or its error.
+
+    While the job has not ended, the answer carries `Retry-After` (seconds until the next poll).
+    """
     row = executor.status(job_id)
     if row is None:
         raise NotFound(f"no job with id {job_id!r}")
+    if row.status not in TERMINAL:
+        response.headers.update(RETRY_AFTER)
     return job_public(row)
 
 

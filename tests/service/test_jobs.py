@@ -96,6 +96,18 @@ def test_a_queued_policy_answers_409_with_its_job(held: tuple[TestClient, HeldEx
     problem(client.get(f"/v1/policies/{accepted['id']}/table"), 409)
 
 
+def test_a_job_that_has_not_ended_says_when_to_poll_again(
+    held: tuple[TestClient, HeldExecutor],
+) -> None:
+    client, executor = held
+    accepted = _policy(client, _model(client))
+    queued = client.get(f"/v1/jobs/{accepted['job_id']}")
+    assert (queued.json()["status"], queued.headers.get("retry-after")) == ("queued", "1")
+    executor.release()
+    ended = client.get(f"/v1/jobs/{accepted['job_id']}")
+    assert (ended.json()["status"], ended.headers.get("retry-after")) == ("succeeded", None)
+
+
 def test_cancelling_a_queued_job_stops_it_before_it_runs(
     held: tuple[TestClient, HeldExecutor],
 ) -> None:
