@@ -8,7 +8,6 @@ from typing import Any
 import uvicorn
 
 from service.dirlock import hold_data_dir
-from service.main import create_app
 from service.ports import check_port_free
 from service.settings import Settings
 
@@ -38,6 +37,11 @@ def serve(
     # Before create_app: its restart recovery must never run beside a live server.
     with hold_data_dir(settings.data_dir):
         check_port_free(settings.host, settings.port)
+        # Imported only now: the app pulls in the whole web stack and the numerics (seconds of
+        # imports), and a bad configuration, a locked data directory or a busy port should not
+        # wait for them.
+        from service.main import create_app
+
         app = create_app(settings)
         uvicorn.run(
             app,
