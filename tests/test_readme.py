@@ -1,4 +1,8 @@
-"""Keep README.md honest: its settings, API paths and example files exist, and the client runs.
+"""Keep README.md's prose honest: its settings, API paths and example files exist.
+
+The README's commands and their outputs are run and compared by tests/test_readme_exec.py; the
+checks here cover what it does not run (names in the prose, the configuration table, the two
+commands of the CI contract) and the client's numbers against the paper.
 
 No network: the client in ``examples/client.py`` is driven through FastAPI's ``TestClient``
 (an ``httpx.Client``) on an app with a temp data directory and the thread executor.
@@ -157,8 +161,9 @@ def client(tmp_path: Path) -> Iterator[TestClient]:
 
 
 def test_the_example_client_runs_the_whole_flow_and_cleans_up(client: TestClient) -> None:
-    out = io.StringIO()
-    report = load_client().run(client, out)
+    # What the client prints is compared by tests/test_readme_exec.py, which runs it from the
+    # README against a real server.
+    report = load_client().run(client, io.StringIO())
 
     (solution,) = report["solutions"]
     assert solution["xi"] == 1.0
@@ -170,14 +175,6 @@ def test_the_example_client_runs_the_whole_flow_and_cleans_up(client: TestClient
         np.testing.assert_allclose(cell["q_u"], q - sigma, rtol=1e-12, atol=1e-12)
     solved = solution["summary"]["solved"]
     assert solved["guaranteed"] == pytest.approx(solved["expected"] - solved["sigma"], rel=1e-12)
-
-    lines = out.getvalue().splitlines()
-    assert lines[0].startswith("guaranteed start value ")
-    assert lines[1] == (
-        "xi,cell,s.index,s.low,s.high,visits,deferred,p[1],p[2],q_u[1],q_u[2],action,action_value,"
-        "action_q_u"
-    )
-    assert [line.split(":")[0] for line in lines[4:]] == ["state [1.0]", "state [2.0]"]
 
     for resource in ("datasets", "models", "policies"):
         assert client.get(f"/v1/{resource}").json()["count"] == 0, resource
