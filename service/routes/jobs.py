@@ -33,7 +33,10 @@ def list_jobs(store: StoreDep, page: PageDep, status: JobStatusDep = None) -> Jo
     responses={**_NOT_FOUND, 200: {"headers": {"Retry-After": RETRY_AFTER_HEADER}}},
 )
 def get_job(job_id: str, response: Response, executor: ExecutorDep) -> JobPublic:
-    """Get a job's status, progress, solver iteration and residual, or its error."""
+    """Get a job's status, progress, solver iteration and residual, or its error.
+
+    While the job has not ended, the answer carries `Retry-After` (seconds until the next poll).
+    """
     row = executor.status(job_id)
     if row is None:
         raise NotFound(f"no job with id {job_id!r}")
