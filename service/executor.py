@@ -25,7 +25,7 @@ from service.errors import problem
 from service.ingest_limits import mark_job_worker
 from service.job_context import WorkerContext, cancelled
 from service.store import JobRow, Store
-from service.worker import run_job
+from service.worker import run_job, warm_up
 
 __all__ = ["JobExecutor", "PoolJobExecutor", "make_executor"]
 
@@ -75,11 +75,16 @@ class PoolJobExecutor:
             return ThreadPoolExecutor(max_workers=self._workers, thread_name_prefix="sigmaq-job")
         # spawn, not fork: the server process has threads (event loop, thread pool), and a
         # forked child could inherit a lock held by one of them.
-        return ProcessPoolExecutor(
+        pool = ProcessPoolExecutor(
             max_workers=self._workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=mark_job_worker,
         )
+        # Start every worker now (one is spawned per submit while none is idle): the first job
+        # after a start, perhaps an upload to refuse within seconds, then waits for no imports.
+        for _ in range(self._workers):
+            pool.submit(warm_up)
+        return pool
 
     def submit(self, job_id: str) -> None:
         """Schedule a queued job on the pool (a broken process pool is replaced first)."""

@@ -1,13 +1,14 @@
-"""Accepting an upload: stream it to disk, validate the spec, parse now or as a job."""
+"""Accepting an upload: stream it to disk, validate the spec, parse now or as a job.
+
+A small upload is parsed before the request answers, by :class:`~service.inline_parse.InlineParser`
+(worker processes with the ingest limits); a larger one by an ``ingest`` job.
+"""
 
 from __future__ import annotations
 
 import shutil
-import threading
-from typing import Any
 
 from pydantic import ValidationError
-from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
 
 from core.errors import SpecError
@@ -18,26 +19,12 @@ from service.atomic import atomic_path
 from service.documents import DatasetRequest
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
-from service.job_context import WorkerContext
+from service.inline_parse import InlineParser
 from service.settings import Settings
 from service.store import ResourceRow, Store, new_id
-from service.tasks import ingest_dataset
 from service.upload import Upload, receive_upload
 
 __all__ = ["accept_dataset"]
-
-# Inline parses run in the request thread pool (40 threads): without a bound, N concurrent
-# uploads cost N times a parse's memory in the server process (each up to about twice the
-# record cap). Two at a time keeps the server under its 500 MB target (bench/bombs.py); the
-# others wait for a slot.
-_INLINE_PARSES = threading.BoundedSemaphore(2)
-
-
-def _parse_inline(
-    context: WorkerContext, dataset_id: str, document: DatasetRequest
-) -> dict[str, Any]:
-    with _INLINE_PARSES:
-        return ingest_dataset(context, dataset_id, document, None)
 
 
 def _capped(spec: LogSpec, cap: int) -> LogSpec:
@@ -84,7 +71,7 @@ async def accept_dataset(
     store: Store,
     settings: Settings,
     executor: JobExecutor,
-    context: WorkerContext,
+    parser: InlineParser,
 ) -> ResourceRow:
     """Store an uploaded log as a new dataset and parse it (inline when small, else a job).
 
@@ -104,7 +91,7 @@ async def accept_dataset(
             spec = _log_spec(upload, settings.max_record_bytes)
         document = DatasetRequest(spec=spec, size_bytes=upload.size)
         if upload.size <= settings.inline_bytes:
-            summary = await run_in_threadpool(_parse_inline, context, dataset_id, document)
+            summary = await parser.parse(dataset_id, document)
             return catalog.create_ready(
                 store,
                 "dataset",

@@ -1,14 +1,15 @@
-"""Memory and wall-clock limits on parsing an uploaded log in a job worker process.
+"""Memory and wall-clock limits on parsing an uploaded log in a worker process.
 
-Large uploads are parsed as ``ingest`` jobs in the process pool. There the parse runs under a
-lowered soft ``RLIMIT_AS`` (the worker's current address space plus a budget), so a log that
-needs more memory than the budget fails with ``MemoryError`` in that worker instead of
-swapping the machine, and under a wall-clock bound checked after every chunk (a job can also
-be cancelled at any chunk, through its progress reports). The soft limit is restored
+Every upload is parsed in a worker process: a large one as an ``ingest`` job in the job pool,
+a small one in the request's own parse pool (:mod:`service.inline_parse`). There the parse
+runs under a lowered soft ``RLIMIT_AS`` (the worker's current address space plus a budget), so
+a log that needs more memory than the budget fails with ``MemoryError`` in that worker instead
+of swapping the machine, and under a wall-clock bound checked after every chunk (a job can
+also be cancelled at any chunk, through its progress reports). The soft limit is restored
 afterwards (an unprivileged process may raise it again up to the hard limit), so fits and
 solves in the same worker keep the whole machine. The server process itself is never limited
-(a limit would apply to every request): inline parses are bounded by the record cap and by
-running at most two at a time (:mod:`service.ingest`).
+(a limit would apply to every request); with the ``thread`` executor (tests, tiny deployments)
+parses run in it, bounded only by the record cap and the wall-clock limit.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ _in_job_worker = False
 
 
 def mark_job_worker() -> None:
-    """Initializer of the job pool's processes: the memory limit applies in this process."""
+    """Initializer of the job and parse pools' processes: the memory limit applies here."""
     global _in_job_worker
     _in_job_worker = True
 

@@ -23,6 +23,7 @@ from service.docs import install_docs
 from service.errors import install_handlers, problem
 from service.executor import make_executor
 from service.http_contract import document_json_bodies
+from service.inline_parse import InlineParser
 from service.job_context import WorkerContext
 from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
@@ -45,6 +46,10 @@ INTERRUPTED = problem(
     "Job interrupted",
     "interrupted by a restart; resubmit the request to run it again",
 )
+
+# Small uploads parsed at once (service/inline_parse.py): each may cost about twice the record
+# cap, so two keep a burst of uploads within the 1 GB per-worker budget (bench/bombs.py).
+_INLINE_PARSES = 2
 
 _DESCRIPTION = (
     "Certain-optimal policies from recorded plant logs: upload a log (CSV or MCAP), fit a "
@@ -90,11 +95,13 @@ def create_app(settings: Settings) -> FastAPI:
     )
     metrics = Metrics(store)
     executor = make_executor(context, settings.executor, settings.workers, metrics.observe_job)
+    inline_parser = InlineParser(context, settings.executor, _INLINE_PARSES)
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:
         yield
         running.state.executor.shutdown()
+        running.state.inline_parser.shutdown()
 
     # Decision: with API keys configured, the OpenAPI document needs a key like every other
     # endpoint but /healthz, and the interactive pages (/docs, /redoc) are off: a browser
@@ -116,6 +123,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.store = store
     app.state.executor = executor
     app.state.metrics = metrics
+    app.state.inline_parser = inline_parser
     app.state.context = context
     install_handlers(app)
     # Added first, so innermost: metrics and the body cap see its requests too.

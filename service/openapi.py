@@ -23,4 +23,5 @@ def generate() -> str:
         app = create_app(settings)
         document = app.openapi()
         app.state.executor.shutdown()
+        app.state.inline_parser.shutdown()
     return json.dumps(document, sort_keys=True, indent=2, ensure_ascii=False) + "\n"

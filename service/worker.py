@@ -18,9 +18,17 @@ from service.resources import TARGET_KIND
 from service.store import Store
 from service.tasks import run_task
 
-__all__ = ["run_job"]
+__all__ = ["run_job", "warm_up"]
 
 logger = logging.getLogger("sigmaq.service")
+
+
+def warm_up() -> None:
+    """Submitted once per new pool process so that it starts now, not with the first job.
+
+    A spawned process takes seconds to import numpy, scipy, pandas and pyarrow; unpickling a
+    reference to this function imports this module and, through it, all of a job's code.
+    """
 
 
 def run_job(context: WorkerContext, job_id: str) -> None:

@@ -80,7 +80,7 @@ async def create_dataset(
         store=store,
         settings=settings,
         executor=executor,
-        context=request.app.state.context,
+        parser=request.app.state.inline_parser,
     )
     resource_location(response, row)
     return dataset_public(row)
