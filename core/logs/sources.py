@@ -15,6 +15,7 @@ from typing import Protocol
 from core.logs._convert import Locator, RawBatch
 from core.logs._csv import CsvSource
 from core.logs._mcap import McapSource
+from core.logs._parquet import ParquetSource
 from core.logs.stats import LogStats
 from core.spec import LogSpec
 
@@ -54,5 +55,9 @@ class SourceFactory(Protocol):
         ...
 
 
-LOG_SOURCES: Mapping[str, SourceFactory] = {"csv": CsvSource, "mcap": McapSource}
+LOG_SOURCES: Mapping[str, SourceFactory] = {
+    "csv": CsvSource,
+    "mcap": McapSource,
+    "parquet": ParquetSource,
+}
 """The source of each log format, keyed by ``LogSpec.format``."""

@@ -15,7 +15,7 @@ class LogStats:
 
     Attributes:
         path: The file that was read.
-        format: ``"csv"`` or ``"mcap"``.
+        format: ``"csv"``, ``"mcap"`` or ``"parquet"``.
         rows_read: Data rows (CSV) or step messages (MCAP) seen, valid or not.
         rows: Canonical rows produced (``rows_read`` minus dropped rows).
         transitions: Rows that carry a transition (an action, and a known successor or a

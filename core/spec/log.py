@@ -71,7 +71,7 @@ class AlignSpec(SpecModel):
 
 
 class LogSpec(SpecModel):
-    """How to read one log (CSV or MCAP) into the canonical transition table.
+    """How to read one log (CSV, MCAP or Parquet) into the canonical transition table.
 
     The keys ``state``, ``next_state``, ``action``, ``reward``, ``episode``, ``time``,
     ``terminated`` and ``truncated`` name CSV columns, or, for MCAP, dotted field paths into the
@@ -79,7 +79,13 @@ class LogSpec(SpecModel):
     topic-qualified (``"/imu:angular_velocity.z"``).
     """
 
-    format: Literal["csv", "mcap"] = Field(description="File format of the log.", examples=["csv"])
+    format: Literal["csv", "mcap", "parquet"] = Field(
+        description=(
+            "File format of the log. Parquet keys name columns; 'name[i]' is element i of a "
+            "list column (d3rlpy/Minari 'observations')."
+        ),
+        examples=["csv"],
+    )
     layout: Literal["timeseries", "transitions"] = Field(
         default="timeseries",
         description=(
@@ -245,6 +251,8 @@ class LogSpec(SpecModel):
             problems.append(f"action_labels must be unique, got {self.action_labels!r}")
         if self.format == "csv":
             problems.extend(self._csv_problems())
+        elif self.format == "parquet":
+            problems.extend(self._parquet_problems())
         else:
             problems.extend(self._mcap_problems())
         if problems:
@@ -272,6 +280,21 @@ class LogSpec(SpecModel):
             if missing:
                 problems.append(f"keys {missing!r} are not in columns {self.columns!r}")
         return problems
+
+    def _parquet_problems(self) -> list[str]:
+        return [
+            f"{name} is a {kind} option; this log is parquet"
+            for name, kind in (
+                ("delimiter", "CSV"),
+                ("decimal", "CSV"),
+                ("header", "CSV"),
+                ("columns", "CSV"),
+                ("topic", "MCAP"),
+                ("align", "MCAP"),
+                ("record_size_limit", "MCAP"),
+            )
+            if self._is_set(name)
+        ]
 
     def _mcap_problems(self) -> list[str]:
         problems = [

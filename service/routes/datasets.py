@@ -29,7 +29,7 @@ _UPLOAD_BODY: dict[str, Any] = {
                         "file": {
                             "type": "string",
                             "format": "binary",
-                            "description": "The log, CSV or MCAP (as spec.format says).",
+                            "description": "The log, CSV, MCAP or Parquet (as spec.format says).",
                         },
                         "spec": {
                             "type": "string",

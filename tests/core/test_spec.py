@@ -189,7 +189,10 @@ ERRORS = [
     ),
     ([_set("solve/tolerance", 0)], ["solve.tolerance: must be > 0.0, got 0"]),
     ([_set("solve/max_iterations", 2.5)], ["solve.max_iterations: must be an integer, got 2.5"]),
-    ([_set("log/format", "parquet")], ["log.format: must be 'csv' or 'mcap', got 'parquet'"]),
+    (
+        [_set("log/format", "feather")],
+        ["log.format: must be 'csv', 'mcap' or 'parquet', got 'feather'"],
+    ),
     ([_set("log/state", [])], ["log.state: must have at least 1 item, got []"]),
     ([_set("log/action", _DELETE)], ["log.action: is required"]),
     ([_set("log/episode", 3)], ["log.episode: must be a string, got 3"]),
