@@ -2,7 +2,7 @@
 # scheduler and two workers), artifacts on a volume that every node and worker mounts.
 # Build the image first (`make image`), then from the repository root:
 #
-#     SIGMAQ_API_KEYS=change-me SIGMAQ_DB_PASSWORD=change-me \
+#     SIGMAQ_API_KEYS=change-me POSTGRES_PASSWORD=change-me \
 #         docker compose -p sigmaq-cluster -f docker/compose.cluster.yaml up -d
 #
 # The nodes publish 127.0.0.1:8001 and :8002 (SIGMAQ_HOST_PORT_1/_2); put a load balancer in
@@ -21,7 +21,7 @@ x-sigmaq: &sigmaq
     - artifacts:/artifacts
   environment:
     SIGMAQ_API_KEYS: ${SIGMAQ_API_KEYS:?set SIGMAQ_API_KEYS to one or more API keys}
-    SIGMAQ_DATABASE_URL: postgresql://sigmaq:${SIGMAQ_DB_PASSWORD:?set SIGMAQ_DB_PASSWORD}@postgres:5432/sigmaq
+    SIGMAQ_DATABASE_URL: postgresql://sigmaq:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/sigmaq
     SIGMAQ_EXECUTOR: dask
     SIGMAQ_DASK_SCHEDULER: tcp://scheduler:8786
     SIGMAQ_ARTIFACTS_URL: file:///artifacts
@@ -60,7 +60,7 @@ services:
     environment:
       POSTGRES_USER: sigmaq
       POSTGRES_DB: sigmaq
-      POSTGRES_PASSWORD: ${SIGMAQ_DB_PASSWORD:?set SIGMAQ_DB_PASSWORD}
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}
     volumes:
       - postgres:/var/lib/postgresql/data
 

@@ -13,7 +13,7 @@ from tests.docker._engine import compose_command, run
 from tests.service._server import REPO_ROOT
 
 CLUSTER_FILE = REPO_ROOT / "docker" / "compose.cluster.yaml"
-ENV = {"SIGMAQ_API_KEYS": "k1", "SIGMAQ_DB_PASSWORD": "pw", "SIGMAQ_IMAGE": "sigmaq:test"}
+ENV = {"SIGMAQ_API_KEYS": "k1", "POSTGRES_PASSWORD": "pw", "SIGMAQ_IMAGE": "sigmaq:test"}
 
 
 def config(env: dict[str, str], unset: list[str] | None = None):
@@ -46,7 +46,7 @@ def test_the_cluster_file_has_two_api_nodes_postgres_a_scheduler_and_two_workers
 
 
 def test_the_cluster_file_refuses_to_start_without_keys_or_database_password() -> None:
-    for missing in ("SIGMAQ_API_KEYS", "SIGMAQ_DB_PASSWORD"):
+    for missing in ("SIGMAQ_API_KEYS", "POSTGRES_PASSWORD"):
         env = {k: v for k, v in ENV.items() if k != missing}
         result = config(env, unset=[missing])
         assert result.returncode != 0
