@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from core import table
 from core.counts import TransitionCounts
 from core.fitted import FittedModel
 from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid
@@ -50,7 +51,7 @@ __all__ = [
     "fit_partitions",
     "merge",
     "merge_stats",
-    "partition_chunks",
+    "read_partitions",
 ]
 
 Mapper = Callable[[Callable[[str], "PartitionCounts"], Sequence[str]], Iterable["PartitionCounts"]]
@@ -214,19 +215,37 @@ def merge_stats(stats: Sequence[LogStats]) -> LogStats:
     return out
 
 
-def partition_chunks(
-    paths: Sequence[str | Path], spec: LogSpec
-) -> Callable[[], Iterator[pd.DataFrame]]:
-    """A chunk source over every partition in turn (for the grid pass, which needs states only).
+def read_partitions(
+    paths: Sequence[str | Path],
+    spec: LogSpec,
+    *,
+    chunk_rows: int = DEFAULT_CHUNK_ROWS,
+    stats: list[LogStats] | None = None,
+) -> Iterator[pd.DataFrame]:
+    """The canonical chunks of every partition in turn, as one canonical table.
 
-    The chunks' episode ids restart in every file: fine for fitting edges, not for counting.
+    Episode ids are numbered through the files by the file-boundary rule above, so
+    ``tally(read_partitions(...))`` is ``merge`` of the partitions' ``count_partition``.
+
+    Args:
+        paths: The partitions, in order.
+        spec: How to read them.
+        chunk_rows: Largest chunk, in rows.
+        stats: Receives one :class:`LogStats` per partition read, in order.
+
+    Raises:
+        LogReadError: A partition cannot be read (naming its file).
     """
-
-    def source() -> Iterator[pd.DataFrame]:
-        for path in paths:
-            yield from read_log(path, spec)
-
-    return source
+    offset = 0
+    for path in paths:
+        part = LogStats()
+        if stats is not None:
+            stats.append(part)
+        for chunk in read_log(path, spec, chunk_rows=chunk_rows, stats=part):
+            yield (
+                chunk.assign(**{table.EPISODE: chunk[table.EPISODE] + offset}) if offset else chunk
+            )
+        offset += part.episodes
 
 
 def fit_partitions(
@@ -268,7 +287,10 @@ def fit_partitions(
         raise ValueError(msg)
     names = [str(p) for p in paths]
     fitted = fit_grid(
-        grid, partition_chunks(names, spec), action_labels=spec.action_labels, max_cells=max_cells
+        grid,
+        lambda: read_partitions(names, spec),
+        action_labels=spec.action_labels,
+        max_cells=max_cells,
     )
     rule = Holdout(holdout, seed)
     # A partial of a module-level function pickles, so process pools can run it too.

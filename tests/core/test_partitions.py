@@ -11,7 +11,7 @@ from core.fitted import fit_model
 from core.grid import Dimension, Grid
 from core.log_pass import Holdout, tally
 from core.logs import read_log
-from core.partitions import count_partition, fit_partitions, merge, merge_stats
+from core.partitions import count_partition, fit_partitions, merge, merge_stats, read_partitions
 from core.spec import EstimatorSpec, GridSpec, LogSpec
 
 SPEC = dict(state=["x", "y"], action="a", reward="r", episode="run", terminated="term")
@@ -202,3 +202,26 @@ def test_fit_partitions_in_a_process_pool_equals_fit_model_on_one_file(tmp_path)
 def test_merge_refuses_nothing():
     with pytest.raises(ValueError, match="at least one partition"):
         merge([])
+
+
+def test_read_partitions_is_one_canonical_table_whose_tally_is_the_merge(tmp_path):
+    frame, g = raw_log(), grid()
+    spec = LogSpec(format="parquet", **SPEC)
+    paths = [
+        write(part, tmp_path / f"p{i}.parquet", "parquet")
+        for i, part in enumerate(split_at_episodes(frame, [4, 17]))
+    ]
+    # Cut inside episode 30 as well: its two halves become two episodes, in both paths.
+    inside = int(np.flatnonzero(frame["run"] == "run-030")[0]) + 1
+    last = pd.read_parquet(paths[-1])
+    cut = inside - (len(frame) - len(last))
+    head, tail = last.iloc[:cut], last.iloc[cut:]
+    write(head, paths[-1], "parquet")
+    paths.append(write(tail, tmp_path / "p3.parquet", "parquet"))
+    stats = []
+    whole = tally(read_partitions(paths, spec, chunk_rows=5, stats=stats), g)
+    merged = merge([count_partition(p, spec, g) for p in paths])
+    assert as_dicts(whole.counts) == as_dicts(merged.counts)
+    np.testing.assert_array_equal(whole.episodes.reward_indptr, merged.episodes.reward_indptr)
+    assert [s.episodes for s in stats] == [4, 13, 14, 10]
+    assert whole.episodes.n_episodes == 41
