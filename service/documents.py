@@ -31,15 +31,18 @@ class _Document(BaseModel):
 
 
 class DatasetRequest(_Document):
-    """How to parse a dataset's uploaded log.
+    """How to parse a dataset's uploaded log, or its registered partitions.
 
     Attributes:
         spec: How the log is read.
-        size_bytes: Size of the upload, bytes.
+        size_bytes: Size of the upload (or of all partitions), bytes.
+        paths: A registered dataset's partitions, in order (absolute paths on shared storage);
+            ``None`` for an upload (the dataset's ``source``).
     """
 
     spec: LogSpec
     size_bytes: int
+    paths: list[str] | None = None
 
 
 class ModelRequest(_Document):

@@ -24,7 +24,7 @@ from service.store import ResourceRow, Store, new_id
 from service.tasks import ingest_dataset
 from service.upload import Upload, receive_upload
 
-__all__ = ["accept_dataset"]
+__all__ = ["accept_dataset", "capped_spec"]
 
 # Inline parses run in the request thread pool (40 threads): without a bound, N concurrent
 # uploads cost N times a parse's memory in the server process (each up to about twice the
@@ -40,7 +40,7 @@ def _parse_inline(
         return ingest_dataset(context, dataset_id, document, None)
 
 
-def _capped(spec: LogSpec, cap: int) -> LogSpec:
+def capped_spec(spec: LogSpec, cap: int) -> LogSpec:
     """``spec`` with its record size limit at most the server's ``cap`` (MCAP logs only).
 
     The limit bounds what one record or decompressed chunk may cost the server, so a client may
@@ -75,7 +75,7 @@ def _log_spec(upload: Upload, cap: int) -> LogSpec:
         problems = format_validation_error(err, LogSpec)
         msg = "invalid log spec: " + "; ".join(problems)
         raise SpecError(msg, problems=problems) from None
-    return _capped(spec, cap)
+    return capped_spec(spec, cap)
 
 
 async def accept_dataset(

@@ -27,7 +27,7 @@ from service.job_context import WorkerContext
 from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
-from service.routes import datasets, health, jobs, models, policies
+from service.routes import datasets, health, jobs, models, policies, registrations
 from service.schemas import problem_response
 from service.settings import Settings
 from service.store import Store
@@ -122,7 +122,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
     app.include_router(health.router, responses=_GUARD_RESPONSES)
     secured = [Depends(require_api_key)]
-    for router in (datasets.router, models.router, policies.router, jobs.router):
+    routers = (datasets.router, registrations.router, models.router, policies.router, jobs.router)
+    for router in routers:
         document_json_bodies(router)
         app.include_router(router, dependencies=secured, responses=_SECURED_RESPONSES)
     if not open_docs:

@@ -124,6 +124,13 @@ class Settings(BaseSettings):
             "127.0.0.0/8 and [::1]; comma-separated. Others get 403 (DNS-rebinding defence)."
         ),
     )
+    partition_roots: Annotated[list[Path], NoDecode] = Field(
+        default_factory=list,
+        description=(
+            "Folders on shared storage whose log files POST /v1/partitioned-datasets may name by "
+            "a glob (a partitioned dataset); comma-separated. Empty: registration is off."
+        ),
+    )
     allowed_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description=(
@@ -132,7 +139,9 @@ class Settings(BaseSettings):
         ),
     )
 
-    @field_validator("api_keys", "allowed_hosts", "allowed_origins", mode="before")
+    @field_validator(
+        "api_keys", "allowed_hosts", "allowed_origins", "partition_roots", mode="before"
+    )
     @classmethod
     def _split_keys(cls, value: object) -> object:
         if isinstance(value, str):

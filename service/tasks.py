@@ -23,6 +23,7 @@ from core import table
 from core.errors import LogReadError
 from core.grid import Grid
 from core.logs import LogStats, read_log
+from core.partitions import merge_stats, read_partitions
 from core.pipeline import FittedModel, fit_model, solve_model
 from core.report import Report
 from core.report.assemble import coverage_warnings
@@ -71,7 +72,7 @@ _UPLOAD = "the uploaded log"
 def ingest_dataset(
     context: WorkerContext, dataset_id: str, request: DatasetRequest, progress: Progress | None
 ) -> dict[str, Any]:
-    """Parse a dataset's uploaded log into its canonical Parquet table.
+    """Parse a dataset's uploaded log (or its registered partitions) into its canonical table.
 
     Progress is reported per chunk as ``k / (k + 10)`` after ``k`` chunks: the reader does not
     know the number of rows in advance, and this stays monotone and below 1.
@@ -82,12 +83,19 @@ def ingest_dataset(
     directory = resource_dir(context.data_dir, "dataset", dataset_id)
     spec = request.spec
     stats = LogStats()
+    parts: list[LogStats] = []
     source = directory / SOURCE
     limits = ingest_limits(context.ingest_memory_bytes, context.ingest_seconds, file=_UPLOAD)
     with atomic_path(directory / TABLE) as tmp, limits as check:
         writer: pq.ParquetWriter | None = None
         try:
-            chunks = read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
+            if request.paths is None:
+                chunks = read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
+            else:
+                # A registered dataset: its partitions, named in errors (the client chose them).
+                chunks = read_partitions(
+                    request.paths, spec, chunk_rows=context.chunk_rows, stats=parts
+                )
             for k, chunk in enumerate(chunks, start=1):
                 check()
                 batch = pa.Table.from_pandas(chunk, preserve_index=False)
@@ -101,6 +109,8 @@ def ingest_dataset(
         finally:
             if writer is not None:
                 writer.close()
+    if request.paths is not None:
+        stats = merge_stats(parts)
     return _dataset_summary(stats, spec)
 
 
