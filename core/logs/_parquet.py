@@ -120,6 +120,12 @@ class ParquetSource(FileSource):
                 raise LogReadError(
                     msg, file=self.path, column=key, expected=expected, found=str(kind)
                 )
+            if index is not None and pa.types.is_fixed_size_list(kind) and kind.list_size <= index:
+                expected = f"lists of more than {index} elements"
+                msg = f"Cannot read {self.path}: column {name!r}: expected {expected}, found {kind}"
+                raise LogReadError(
+                    msg, file=self.path, column=key, expected=expected, found=str(kind)
+                )
             if index is None and (_is_list(kind) or pa.types.is_struct(kind)):
                 expected = f"a column of scalars (write {name + '[0]'!r} for a list element)"
                 msg = f"Cannot read {self.path}: column {name!r}: expected {expected}, found {kind}"
@@ -132,15 +138,12 @@ class ParquetSource(FileSource):
         """One raw column: a list element picked, timestamps as float seconds."""
         array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
         if index is not None:
-            if pa.types.is_fixed_size_list(array.type) and array.type.list_size <= index:
-                array = pa.nulls(len(array), array.type.value_type)
-            else:
-                # A null or short list gives a missing value, not an error for the whole batch.
-                lengths = pc.fill_null(pc.list_value_length(array), 0)
-                short = pc.less_equal(lengths, index)
-                if pc.any(short).as_py():
-                    array = pc.if_else(short, _nulls_list(array.type, index), array)
-                array = pc.list_element(array, index)
+            # A null or short list gives a missing value, not an error for the whole batch.
+            lengths = pc.fill_null(pc.list_value_length(array), 0)
+            short = pc.less_equal(lengths, index)
+            if pc.any(short).as_py():
+                array = pc.if_else(short, _nulls_list(array.type, index), array)
+            array = pc.list_element(array, index)
         if pa.types.is_timestamp(array.type):
             unit = {"s": 1.0, "ms": 1e3, "us": 1e6, "ns": 1e9}[array.type.unit]
             array = pc.divide(pc.cast(pc.cast(array, pa.int64()), pa.float64()), unit)
@@ -148,5 +151,6 @@ class ParquetSource(FileSource):
 
 
 def _nulls_list(kind: pa.DataType, index: int) -> pa.Scalar:
-    """A list of ``index + 1`` nulls: element ``index`` of it is null (a missing value)."""
-    return pa.scalar([None] * (index + 1), kind)
+    """A list of nulls long enough for ``index``: its element there is a missing value."""
+    size = kind.list_size if pa.types.is_fixed_size_list(kind) else index + 1
+    return pa.scalar([None] * size, kind)

@@ -134,9 +134,17 @@ def test_timestamps_become_seconds(tmp_path):
     assert out["time"].iloc[0] == pd.Timestamp("2026-01-01", tz="UTC").timestamp()
 
 
-def test_a_short_list_is_a_missing_value_named_by_row(tmp_path):
+@pytest.mark.parametrize(
+    ("observations", "list_type"),
+    [
+        ([[0, 10], [1], None, [3, 13]], pa.list_(pa.float64())),
+        ([[0, 10], None, None, [3, 13]], pa.list_(pa.float64(), 2)),
+    ],
+    ids=["list", "fixed_size_list"],
+)
+def test_a_short_or_null_list_is_a_missing_value_named_by_row(observations, list_type, tmp_path):
     path = tmp_path / "short.parquet"
-    pq.write_table(minari_table([[0, 10], [1], None, [3, 13]], pa.list_(pa.float64())), path)
+    pq.write_table(minari_table(observations, list_type), path)
     with pytest.raises(LogReadError, match=r"row 2, column 'observations\[1\]'") as err:
         read(path, LogSpec(**MINARI))
     assert err.value.fields["file"] == str(path)
@@ -160,6 +168,10 @@ def test_an_index_into_a_scalar_column_and_a_bare_list_column_are_refused(tmp_pa
         read(path, LogSpec(**(MINARI | {"state": ["rewards[0]"], "reward": "actions"})))
     with pytest.raises(LogReadError, match=r"write 'observations\[0\]' for a list element"):
         read(path, LogSpec(**(MINARI | {"state": ["observations"]})))
+    fixed = tmp_path / "fixed.parquet"
+    pq.write_table(minari_table([[0, 1], [1, 2]], pa.list_(pa.float64(), 2)), fixed)
+    with pytest.raises(LogReadError, match="expected lists of more than 2 elements"):
+        read(fixed, LogSpec(**(MINARI | {"state": ["observations[2]"]})))
 
 
 def test_bytes_that_are_not_parquet_are_a_read_error_naming_the_file(tmp_path):
