@@ -11,6 +11,11 @@
 # SIGMAQ_DASK_SCHEDULER=tcp://scheduler-host:8786, SIGMAQ_ARTIFACTS_URL=s3://bucket/sigmaq (or
 # any fsspec URL that every node and worker can reach).
 #
+# Not runnable on this branch alone: the service reads the database URL, executor and
+# scheduler variables once the PostgreSQL store and the Dask executor are merged, and the
+# artifacts URL once service/tasks.py writes through service/artifact_store.py. Until then
+# each node keeps its artifacts in its own /data.
+#
 # The workers run the same image (SigmaQ's tasks import `core` and `service`), so a job needs
 # nothing the image lacks. Dask comes from the image's `dask` extra (branch dask-exec).
 x-sigmaq: &sigmaq
