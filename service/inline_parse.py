@@ -10,9 +10,10 @@ that exhausts its budget fails that worker's parse with a 422; one that kills th
 With the thread executor (tests, tiny deployments) the parse runs in the request's thread pool,
 at most ``workers`` at a time, as every job does there.
 
-The pool's processes are started when the app is created, not by the first upload: a spawned
-worker takes seconds to import numpy, pandas and pyarrow, and the first upload after a start
-would otherwise pay that.
+The pool's processes are started when the app is created, and the server answers its first
+request only once they run (:meth:`InlineParser.wait_started`, in the app's lifespan): a
+spawned worker takes seconds to import numpy, pandas and pyarrow (half a minute on a loaded
+machine), and the first upload after a start would otherwise pay that.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import asyncio
 import logging
 import multiprocessing
 import threading
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal
 
@@ -68,6 +69,7 @@ class InlineParser:
         self._kind = kind
         self._workers = workers
         self._lock = threading.Lock()
+        self._warming: list[Future[None]] = []
         self._pool = self._new_pool()
 
     def _new_pool(self) -> Executor:
@@ -79,9 +81,12 @@ class InlineParser:
             initializer=mark_job_worker,
         )
         # A process is spawned per submit while none is idle, so this starts all of them.
-        for _ in range(self._workers):
-            pool.submit(warm_up)
+        self._warming = [pool.submit(warm_up) for _ in range(self._workers)]
         return pool
+
+    def wait_started(self, timeout: float) -> None:
+        """Block until the pool's processes run (or ``timeout`` seconds have passed)."""
+        wait(self._warming, timeout=timeout)
 
     async def parse(self, dataset_id: str, document: DatasetRequest) -> dict[str, Any]:
         """Parse the dataset's uploaded ``source`` into its table; its summary.

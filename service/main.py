@@ -14,6 +14,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from service.act_fast_path import ActFastPath
 from service.artifacts import remove_orphans
@@ -50,6 +51,8 @@ INTERRUPTED = problem(
 # Small uploads parsed at once (service/inline_parse.py): each may cost about twice the record
 # cap, so two keep a burst of uploads within the 1 GB per-worker budget (bench/bombs.py).
 _INLINE_PARSES = 2
+# How long start-up waits for the parse workers (spawn + imports: ~2 s idle, ~30 s at load 20).
+_WORKER_START_SECONDS = 120.0
 
 _DESCRIPTION = (
     "Certain-optimal policies from recorded plant logs: upload a log (CSV or MCAP), fit a "
@@ -99,6 +102,8 @@ def create_app(settings: Settings) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:
+        # Before the first request: an upload sent right after a start is parsed at once.
+        await run_in_threadpool(inline_parser.wait_started, _WORKER_START_SECONDS)
         yield
         running.state.executor.shutdown()
         running.state.inline_parser.shutdown()

@@ -62,6 +62,12 @@ def test_a_small_upload_over_the_memory_budget_is_refused_by_its_worker(tmp_path
     assert psutil.Process().memory_info().rss < 400 * _MIB
 
 
+def test_the_app_answers_its_first_request_only_once_the_parse_workers_run(process_app):
+    warming = process_app.app.state.inline_parser._warming
+    assert len(warming) == 2
+    assert all(future.done() and future.exception() is None for future in warming)
+
+
 def test_a_valid_small_upload_is_parsed_by_a_worker(process_app):
     response = upload(process_app, chain_log())
     assert response.status_code == 201, response.text
