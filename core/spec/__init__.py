@@ -58,6 +58,8 @@ from core.spec.pipeline import (
     parse_spec,
 )
 from core.spec.solve import (
+    DEFAULT_GAMMA,
+    DEFAULT_XI,
     EpisodesStart,
     SolveSpec,
     StartSpec,
@@ -66,6 +68,8 @@ from core.spec.solve import (
 )
 
 __all__ = [
+    "DEFAULT_GAMMA",
+    "DEFAULT_XI",
     "MAX_DEPTH",
     "ActionBins",
     "AlignSpec",

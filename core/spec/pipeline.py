@@ -58,7 +58,8 @@ class PipelineSpec(SpecModel):
         ],
     )
     solve: SolveSpec = Field(
-        description="What to solve.",
+        default_factory=SolveSpec,
+        description="What to solve; default every solve option at its default.",
         examples=[{"xi": 1.0, "gamma": 0.975, "method": "full", "policy": "stochastic"}],
     )
 

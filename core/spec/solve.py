@@ -16,7 +16,24 @@ from core.spec._base import SpecModel
 from core.spec.error_text import shorten
 from core.spec.improvement import ImprovementSpec, Objective
 
-__all__ = ["EpisodesStart", "SolveSpec", "StartSpec", "StatesStart", "UniformStart"]
+__all__ = [
+    "DEFAULT_GAMMA",
+    "DEFAULT_XI",
+    "EpisodesStart",
+    "SolveSpec",
+    "StartSpec",
+    "StatesStart",
+    "UniformStart",
+]
+
+DEFAULT_XI = (0.0, 1.0, 2.0)
+"""ξ when the spec gives none: a sweep from the expected improvement (ξ = 0) to guarantees at
+Φ(1) ≈ 84 % and Φ(2) ≈ 98 %, so that the report shows what each level of confidence costs and
+nobody has to choose a confidence before seeing the trade-off."""
+
+DEFAULT_GAMMA = 0.99
+"""γ when the spec gives none: an effective horizon 1/(1 − γ) of 100 steps, long enough for the
+slow dynamics of a process plant and short enough that values stay well conditioned."""
 
 
 class EpisodesStart(SpecModel):
@@ -89,15 +106,23 @@ class SolveSpec(SpecModel):
     """The solve: what to optimise, confidence ξ, discount γ, method and stopping rule."""
 
     xi: float | list[float] = Field(
+        default=list(DEFAULT_XI),
         description=(
             "Confidence parameter ξ: the guaranteed improvement E[ΔV] − ξ·σ(ΔV) holds with "
             "probability Φ(ξ) (objective 'improvement'), or ξ of Q − ξσQ (objective "
             "'certain-optimal'; ξ = 0: expectation-optimal, ξ < 0: optimistic); a list is a "
-            "sweep, one policy per value."
+            "sweep, one policy per value. Default the sweep [0, 1, 2]: the expected improvement "
+            "and guarantees at 84 % and 98 %."
         ),
         examples=[1.0, [0.0, 1.0, 2.0]],
     )
-    gamma: float = Field(gt=0.0, lt=1.0, description="Discount factor, in (0, 1).", examples=[0.99])
+    gamma: float = Field(
+        default=DEFAULT_GAMMA,
+        gt=0.0,
+        lt=1.0,
+        description="Discount factor, in (0, 1); default 0.99 (an effective horizon of 100 steps).",
+        examples=[0.99],
+    )
     objective: Objective = Field(
         default="improvement",
         description=(

@@ -224,7 +224,6 @@ def test_a_model_of_an_unknown_dataset_is_404(client: TestClient) -> None:
     [
         ({"gamma": 1.0, "xi": 1.0}, "gamma: must be < 1.0, got 1.0"),
         ({"gamma": 0.0, "xi": 1.0}, "gamma: must be > 0.0, got 0.0"),
-        ({"gamma": 0.9}, "xi: is required"),
         (
             {"gamma": 0.9, "xi": "high"},
             "xi: must be a number or a non-empty list of numbers, got 'high'",
