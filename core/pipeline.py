@@ -29,7 +29,7 @@ from core import solvers
 from core.fitted import FitProgress, FittedModel, fit_model
 from core.grid import DEFAULT_MAX_CELLS
 from core.improvement_stage import improve
-from core.report import Report, ReportWarning
+from core.report import Report, ReportWarning, report_warning
 from core.report.assemble import Solved, assemble_report
 from core.serving import PolicyLookup, act
 from core.solvers import Evaluation, SolveResult
@@ -263,8 +263,7 @@ def _start(
     text = f"uniform over the {int(visited.sum())} visited cells"
     if isinstance(s, UniformStart):
         return d0, text, []
-    warn = ReportWarning(
-        code="start",
-        message="no episode has a recorded first state; the start distribution is " + text,
+    warn = report_warning(
+        "start", "no episode has a recorded first state; the start distribution is " + text
     )
     return d0, text, [warn]

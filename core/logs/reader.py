@@ -22,6 +22,7 @@ from core.logs._convert import convert_batch
 from core.logs.sources import LOG_SOURCES, LogSource
 from core.logs.stats import LogStats
 from core.spec import LogSpec
+from core.warning_codes import warning_message
 
 __all__ = ["LogReader", "inspect_log", "preview_log", "read_log"]
 
@@ -125,15 +126,18 @@ def _warnings(spec: LogSpec, stats: LogStats) -> list[str]:
     out = []
     if stats.dropped:
         reasons = ", ".join(f"{n} {r}" for r, n in sorted(stats.dropped.items()))
-        out.append(f"{stats.dropped_rows} of {stats.rows_read} rows were dropped ({reasons})")
+        found = f"{stats.dropped_rows} of {stats.rows_read} rows were dropped ({reasons})"
+        out.append(warning_message("dropped-rows", found))
     ends = (spec.episode, spec.terminated, spec.truncated, spec.episode_gap)
     if spec.layout == "timeseries" and all(e is None for e in ends):
-        out.append(
+        found = (
             "no episode key, terminated/truncated flags or episode_gap: the log is read as one "
             "episode"
         )
+        out.append(warning_message("one-episode", found))
     if stats.transitions == 0:
-        out.append("no row carries a transition (an action and a known or terminal successor)")
+        found = "no row carries a transition (an action and a known or terminal successor)"
+        out.append(warning_message("no-transitions", found))
     return out
 
 

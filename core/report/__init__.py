@@ -24,6 +24,7 @@ from core.report.schema import (
     Summary,
     finite,
     policy_table,
+    report_warning,
 )
 
 __all__ = [
@@ -44,4 +45,5 @@ __all__ = [
     "Summary",
     "finite",
     "policy_table",
+    "report_warning",
 ]

@@ -30,6 +30,7 @@ from core.report.schema import (
     Solution,
     Summary,
     finite,
+    report_warning,
 )
 from core.report.verdict import verdict
 from core.solvers import Evaluation, SolveResult
@@ -261,26 +262,25 @@ def _solution(
     untried = np.flatnonzero(((pi > _MASS) & cov.untried).any(axis=1))
     if untried.size:
         warnings.append(
-            ReportWarning(
-                code="untried-actions",
-                message=(
-                    f"in {untried.size} visited cell(s) the policy uses an action never tried "
-                    "there (its value rests on the prior only), e.g. cells "
-                    + _examples(model, untried)
-                ),
+            report_warning(
+                "untried-actions",
+                f"in {untried.size} visited cell(s) the policy uses an action never tried "
+                "there (its value rests on the prior only), e.g. cells "
+                + _examples(model, untried),
             )
         )
     if not r.converged:
         warnings.append(
-            ReportWarning(
-                code="not-converged",
-                message=f"the solver did not converge at ξ = {r.xi:g}: {r.message}",
+            report_warning(
+                "not-converged", f"the solver did not converge at ξ = {r.xi:g}: {r.message}"
             )
         )
     if improvement.verdict != "deploy":
-        code = "contradicted" if improvement.validated == "contradicted" else "no-gain"
+        found = f"at ξ = {r.xi:g}: {improvement.verdict_reason}"
         warnings.append(
-            ReportWarning(code=code, message=f"at ξ = {r.xi:g}: {improvement.verdict_reason}")
+            report_warning("contradicted", found)
+            if improvement.validated == "contradicted"
+            else report_warning("no-gain", found)
         )
     return Solution(
         xi=r.xi,
@@ -372,13 +372,11 @@ def coverage_warnings(model: FittedModel) -> list[ReportWarning]:
     unvisited = model.grid.n_cells - cov.n_visited
     if unvisited or cov.untried.any():
         out.append(
-            ReportWarning(
-                code="unvisited",
-                message=(
-                    f"{unvisited} of {model.grid.n_cells} cells have no data and "
-                    f"{int(cov.untried.sum())} (cell, action) pairs were never tried in visited "
-                    f"cells; {cov.unvisited_neighbours.size} unvisited cells border the data"
-                ),
+            report_warning(
+                "unvisited",
+                f"{unvisited} of {model.grid.n_cells} cells have no data and "
+                f"{int(cov.untried.sum())} (cell, action) pairs were never tried in visited "
+                f"cells; {cov.unvisited_neighbours.size} unvisited cells border the data",
             )
         )
     if t.clipped_rows or t.clipped_successors or t.clipped_actions:
@@ -386,14 +384,12 @@ def coverage_warnings(model: FittedModel) -> list[ReportWarning]:
             f"{d.name}: {int(n)}" for d, n in zip(model.grid.dims, t.clipped, strict=True) if n
         )
         out.append(
-            ReportWarning(
-                code="clipped",
-                message=(
-                    f"{t.clipped_rows} row(s) had state values outside the grid and were "
-                    f"clipped to the border cells ({per_dim or 'none'}); "
-                    f"{t.clipped_successors} successor(s) and {t.clipped_actions} action(s) "
-                    "were clipped"
-                ),
+            report_warning(
+                "clipped",
+                f"{t.clipped_rows} row(s) had state values outside the grid and were "
+                f"clipped to the border cells ({per_dim or 'none'}); "
+                f"{t.clipped_successors} successor(s) and {t.clipped_actions} action(s) "
+                "were clipped",
             )
         )
     return out
@@ -404,18 +400,16 @@ def _data_warnings(
 ) -> list[ReportWarning]:
     out = coverage_warnings(model)
     if not check.applicable:
-        out.append(ReportWarning(code="no-model-check", message="model check " + check.description))
+        out.append(report_warning("no-model-check", "model check " + check.description))
     elif not check.passed:
-        out.append(ReportWarning(code="model-check", message=check.description))
+        out.append(report_warning("model-check", check.description))
     if method == "diagonal":
         out.append(
-            ReportWarning(
-                code="diagonal-evaluation",
-                message=(
-                    "the policies were evaluated with diagonal propagation (the grid is too "
-                    "large for the full covariance): σ ignores correlations and is too small "
-                    "to guarantee anything"
-                ),
+            report_warning(
+                "diagonal-evaluation",
+                "the policies were evaluated with diagonal propagation (the grid is too "
+                "large for the full covariance): σ ignores correlations and is too small "
+                "to guarantee anything",
             )
         )
     return out

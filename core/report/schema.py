@@ -35,6 +35,7 @@ from pydantic import (
 
 from core.errors import SpecError
 from core.spec import PipelineSpec
+from core.warning_codes import warning_message
 
 __all__ = [
     "REPORT_VERSION",
@@ -54,6 +55,7 @@ __all__ = [
     "Summary",
     "finite",
     "policy_table",
+    "report_warning",
 ]
 
 
@@ -220,10 +222,20 @@ class ReportWarning(_Model):
     code: str = Field(
         description=(
             "untried-actions, unvisited, clipped, not-converged, model-check, "
-            "no-model-check, diagonal-evaluation, no-gain, contradicted, start"
+            "no-model-check, diagonal-evaluation, no-gain, contradicted, start "
+            "(docs/warnings.md: meaning and remedy of each)"
         )
     )
-    message: str = Field(description="What and where, in words.")
+    message: str = Field(description="What and where, in words, then 'What to do: ...'.")
+
+
+def report_warning(code: str, detail: str) -> ReportWarning:
+    """A report warning whose message is ``detail`` followed by the code's remedy.
+
+    Raises:
+        KeyError: ``code`` is not in :data:`core.warning_codes.WARNING_CODES`.
+    """
+    return ReportWarning(code=code, message=warning_message(code, detail))
 
 
 class Solution(_Model):

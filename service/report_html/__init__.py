@@ -16,7 +16,8 @@ from typing import Any
 
 import jinja2
 
-from core.report import Report, Solution
+from core.report import Report, ReportWarning, Solution
+from core.warning_codes import warning_detail
 from service.report_html import _plots
 from service.report_html._improvement import improvement_of
 from service.report_html._maps import departures, map_axes
@@ -71,6 +72,11 @@ def _versions() -> dict[str, str]:
     return found
 
 
+def _warning_row(xi: float | None, w: ReportWarning) -> dict[str, Any]:
+    """One row of the warnings table: the finding and, in its own column, the remedy."""
+    return {"xi": xi, "w": w, "finding": warning_detail(w.message), "remedy": remedy(w.code)}
+
+
 def render_report(
     report: Report, *, map_dims: Sequence[str] | None = None, source: str | None = None
 ) -> str:
@@ -91,12 +97,8 @@ def render_report(
     """
     axes = map_axes(report, map_dims)
     first = report.solutions[0]
-    warnings: list[dict[str, Any]] = [
-        {"xi": None, "w": w, "remedy": remedy(w.code)} for w in report.warnings
-    ]
-    warnings += [
-        {"xi": s.xi, "w": w, "remedy": remedy(w.code)} for s in report.solutions for w in s.warnings
-    ]
+    warnings: list[dict[str, Any]] = [_warning_row(None, w) for w in report.warnings]
+    warnings += [_warning_row(s.xi, w) for s in report.solutions for w in s.warnings]
     policies = [
         {
             "solution": s,

@@ -1,56 +1,18 @@
-"""What a reader should do about each warning code of a report."""
+"""What a reader should do about each warning code of a report (the core registry's words)."""
 
 from __future__ import annotations
 
-__all__ = ["REMEDIES", "remedy"]
+from core.warning_codes import WARNING_CODES
 
-REMEDIES: dict[str, str] = {
-    "untried-actions": (
-        "The policy picks actions the operators never used in these cells; their value rests "
-        "on the prior alone. Restrict the policy to the operators' actions there, or collect "
-        "data with those actions before deploying."
-    ),
-    "unvisited": (
-        "Cells without data carry no evidence. Defer to the operators there (use the "
-        "behaviour policy in unvisited cells), or coarsen the grid so that every cell has data."
-    ),
-    "clipped": (
-        "Values outside the grid were counted in its border cells. Widen the grid's range "
-        "(low/high or edges) so that the operating range is inside it."
-    ),
-    "not-converged": (
-        "The numbers are not final. Raise the solver's iteration limit or loosen its "
-        "tolerance, and solve again before reading the figures."
-    ),
-    "model-check": (
-        "The model does not reproduce the held-out returns: its value figures are not to be "
-        "trusted. Refine the grid (the plant is not Markov on this one) or collect more data."
-    ),
-    "no-model-check": (
-        "Nothing checked the model against observed returns: the log has too few episodes or "
-        "segments for the held-out check. Log more (or longer) runs and solve again."
-    ),
-    "diagonal-evaluation": (
-        "σ comes from the diagonal propagation and is too small to guarantee anything. Use a "
-        "coarser grid (fewer cells) so that the full covariance can be evaluated."
-    ),
-    "no-gain": (
-        "Do not deploy on this evidence: keep today's operation, or collect more data where "
-        "the policy departs from it and solve again."
-    ),
-    "contradicted": (
-        "The held-out data rule out the model's claimed improvement. Do not deploy; check the "
-        "grid (a hidden state variable) and whether the operation changed during the log."
-    ),
-    "start": (
-        "The start distribution was assumed. Record the episodes' first states, or give the "
-        "start states in the solve specification."
-    ),
-}
+__all__ = ["remedy"]
 
 _UNKNOWN = "See the message; this code has no recorded remedy yet."
 
 
 def remedy(code: str) -> str:
-    """The remedy for warning ``code`` (a generic sentence for a code not in the table)."""
-    return REMEDIES.get(code, _UNKNOWN)
+    """The remedy for warning ``code`` (a generic sentence for a code not in the registry).
+
+    A report written by an earlier SigmaQ may carry a code that the registry no longer has.
+    """
+    known = WARNING_CODES.get(code)
+    return _UNKNOWN if known is None else known.remedy

@@ -7,6 +7,7 @@ import io
 import pandas as pd
 from fastapi.testclient import TestClient
 
+from core.warning_codes import warning_message
 from tests.service.conftest import ESTIMATOR, GAMMA, chain_log, upload, wait_job
 
 # State 4 is on the grid but never in the log: one cell without data, bordering state 3.
@@ -24,9 +25,10 @@ def test_the_model_summary_warns_with_the_reports_coverage_messages(client: Test
     model = response.json()
     summary = model["summary"]
     untried = summary["coverage"]["pairs_untried"]
-    assert summary["warnings"][0] == (
+    assert summary["warnings"][0] == warning_message(
+        "unvisited",
         f"{5 - visited} of 5 cells have no data and {untried} (cell, action) pairs were never "
-        "tried in visited cells; 1 unvisited cells border the data"
+        "tried in visited cells; 1 unvisited cells border the data",
     )
     accepted = client.post(
         "/v1/policies", json={"model_id": model["id"], "gamma": GAMMA, "xi": 0.0}

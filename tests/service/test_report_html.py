@@ -15,11 +15,11 @@ from fastapi.testclient import TestClient
 from core.pipeline import run
 from core.report import CollectMore, Report, Solution
 from core.spec import load_spec, parse_spec
+from core.warning_codes import WARNING_CODES, warning_detail
 from service.cli import main
 from service.report_html import render_report
 from service.report_html._improvement import improvement_of
 from service.report_html._maps import MapAxes, cell_arrays, frontier, map_axes, project
-from service.report_html._remedies import REMEDIES
 from tests.service.conftest import ESTIMATOR, GAMMA, GRID, chain_log, problem, upload, wait_job
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -179,8 +179,8 @@ def test_every_warning_appears_with_its_remedy(boiler: Report, boiler_html: str)
     assert shown == listed
     assert {"unvisited", "clipped"} <= set(shown)
     for w in [*boiler.warnings, *(w for s in boiler.solutions for w in s.warnings)]:
-        assert re.sub(r"\s+", " ", w.message) in words
-        assert REMEDIES[w.code] in words
+        assert re.sub(r"\s+", " ", warning_detail(w.message)) in words
+        assert WARNING_CODES[w.code].remedy in words
 
 
 def test_the_record_holds_the_spec_the_data_summary_and_the_version(

@@ -8,6 +8,7 @@ import pytest
 from core.errors import LogReadError
 from core.logs import LogReader, LogStats, inspect_log, preview_log, read_log
 from core.spec import LogSpec
+from core.warning_codes import warning_message
 
 nan = math.nan
 SPEC = dict(state=["s", "u"], action="a", reward="r", episode="run", terminated="done")
@@ -144,7 +145,11 @@ def test_invalid_drop_removes_bad_rows_and_counts_them_by_reason(tmp_path):
         "missing value": 1,
     }
     assert stats.warnings == [
-        "4 of 8 rows were dropped (1 NaN or infinite value, 1 missing value, 2 non-numeric value)"
+        warning_message(
+            "dropped-rows",
+            "4 of 8 rows were dropped (1 NaN or infinite value, 1 missing value, "
+            "2 non-numeric value)",
+        )
     ]
     assert stats.dropped_rows == 4
     assert stats.rows == 4

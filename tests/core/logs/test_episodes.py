@@ -7,6 +7,7 @@ import pytest
 from core.errors import LogReadError
 from core.logs import LogStats, read_log
 from core.spec import LogSpec
+from core.warning_codes import warning_message
 
 nan = math.nan
 
@@ -148,7 +149,11 @@ def test_a_log_without_episode_boundaries_is_one_episode_with_a_warning(tmp_path
     out = read(tmp_path, frame, stats=stats, state=["s"], action="a", reward="r")
     assert out["episode"].tolist() == [0, 0, 0]
     assert stats.warnings == [
-        "no episode key, terminated/truncated flags or episode_gap: the log is read as one episode"
+        warning_message(
+            "one-episode",
+            "no episode key, terminated/truncated flags or episode_gap: the log is read as one "
+            "episode",
+        )
     ]
 
 
@@ -157,7 +162,10 @@ def test_a_log_without_transitions_says_so(tmp_path):
     stats = LogStats()
     read(tmp_path, frame, stats=stats, state=["s"], action="a", reward="r", episode="run")
     assert stats.warnings == [
-        "no row carries a transition (an action and a known or terminal successor)"
+        warning_message(
+            "no-transitions",
+            "no row carries a transition (an action and a known or terminal successor)",
+        )
     ]
 
 
