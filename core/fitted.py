@@ -23,7 +23,7 @@ from core.counts import TransitionCounts
 from core.coverage import Coverage, coverage
 from core.errors import SpecError
 from core.estimate import Estimate, fit
-from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid
+from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid, resolved_spec
 from core.improvement import Batch
 from core.log_pass import Episodes, Holdout, Steps, Tally, tally
 from core.spec import EstimatorSpec, GridSpec, LogSpec
@@ -40,7 +40,8 @@ class FittedModel:
 
     Attributes:
         log: The log spec it was read with.
-        grid_spec: The grid spec.
+        grid_spec: The grid spec; for an automatic grid the explicit edges and values it
+            chose (:func:`~core.grid.resolved_spec`), so that the stored spec rebuilds it.
         estimator: The estimator spec (applied at solve time; cheap, O(nnz)).
         grid: The fitted grid.
         tally: Counts, clipping statistics and per-episode records.
@@ -208,7 +209,7 @@ def _stored_steps(arrays: Mapping[str, NDArray[Any]]) -> Steps | None:
 def fit_model(
     source: Source,
     spec: LogSpec,
-    grid: GridSpec,
+    grid: GridSpec | None,
     estimator: EstimatorSpec,
     *,
     progress: FitProgress | None = None,
@@ -222,7 +223,7 @@ def fit_model(
         source: Returns a fresh iterator over the log's canonical chunks each time it is
             called (e.g. ``lambda: read_log(path, spec)``); called once or twice.
         spec: The log spec (for its action labels, and stored with the model).
-        grid: The grid spec.
+        grid: The grid spec; None for the automatic grid (:mod:`core.grid.auto`).
         estimator: The estimator spec (validated now, applied at solve time).
         progress: Called as ``progress(stage, rows_read)`` after each chunk, with stage
             ``"grid"`` (the pass that fits the edges, if needed) or ``"counts"``. If it
@@ -244,6 +245,7 @@ def fit_model(
     fitted = fit_grid(
         grid,
         source,
+        state=spec.state,
         action_labels=spec.action_labels,
         max_cells=max_cells,
         progress=None if progress is None else lambda n: progress("grid", n),
@@ -255,4 +257,5 @@ def fit_model(
         progress=None if progress is None else lambda n: progress("counts", n),
     )
     t.counts.require_data()
-    return FittedModel(spec, grid, estimator, fitted, t, rule)
+    grid_spec = resolved_spec(fitted) if grid is None else grid
+    return FittedModel(spec, grid_spec, estimator, fitted, t, rule)

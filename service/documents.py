@@ -47,14 +47,14 @@ class ModelRequest(_Document):
 
     Attributes:
         dataset_id: The dataset fitted on.
-        grid: The grid as requested.
+        grid: The grid as requested (None: the automatic grid).
         estimator: The estimator as requested.
         log: The dataset's log spec (it names the state keys and the action).
         dataset_rows: Rows of the dataset's table, for progress.
     """
 
     dataset_id: str
-    grid: GridSpec
+    grid: GridSpec | None
     estimator: EstimatorSpec
     log: LogSpec
     dataset_rows: int

@@ -56,7 +56,8 @@ async def accept_model(
         store, "dataset", body.dataset_id, purpose="to fit a model on it"
     )
     log = DatasetRequest.read(dataset.request).spec
-    check_grid(body.grid, log, settings.max_cells)
+    if body.grid is not None:
+        check_grid(body.grid, log, settings.max_cells)
     rows = int((dataset.summary or {}).get("rows", 0))
     document = ModelRequest(
         dataset_id=dataset.id,

@@ -237,8 +237,14 @@ class ModelCreate(_Schema):
     """Discretise a dataset with a grid and fit an estimator on it."""
 
     dataset_id: str = Field(description="The dataset to fit on.", examples=["ds_3f9a0c2e1b7d4a65"])
-    grid: GridSpec = Field(
-        description="How to discretise the state (and action).", examples=[_GRID_EXAMPLE]
+    grid: GridSpec | None = Field(
+        default=None,
+        description=(
+            "How to discretise the state (and action); default an automatic grid (few distinct "
+            "values kept, equal-frequency bins otherwise, at most 4096 cells and one per 20 "
+            "rows; the summary's edges are the ones chosen)."
+        ),
+        examples=[_GRID_EXAMPLE],
     )
     estimator: EstimatorSpec = Field(
         default_factory=EstimatorSpec,
@@ -332,7 +338,9 @@ class ModelPublic(_Schema):
     dataset_id: str = Field(
         description="The dataset it was fitted on.", examples=["ds_3f9a0c2e1b7d4a65"]
     )
-    grid: GridSpec = Field(description="The grid as requested.", examples=[_GRID_EXAMPLE])
+    grid: GridSpec | None = Field(
+        description="The grid as requested (null: the automatic grid).", examples=[_GRID_EXAMPLE]
+    )
     estimator: EstimatorSpec = Field(
         description="The estimator as requested.", examples=[_ESTIMATOR_EXAMPLE]
     )

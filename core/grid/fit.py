@@ -1,7 +1,8 @@
 """Fitting a grid to the data: :func:`fit_grid` builds a :class:`~core.grid.Grid` from a spec.
 
 It reads the data at most once, in chunks, and only when the spec needs it (quantile edges, a
-uniform dimension without a range, discrete values to be found, actions as logged).
+uniform dimension without a range, discrete values to be found, actions as logged, or no grid
+spec at all: the automatic grid of :mod:`core.grid.auto`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 
 from core import table
 from core.errors import SpecError
+from core.grid.auto import AUTO_NOTE, auto_cell_cap, plan_bins
 from core.grid.cells import DEFAULT_MAX_CELLS, Dimension, Grid
 from core.spec import DiscreteBins, EdgesBins, GridSpec, QuantileBins, UniformBins
 
@@ -192,10 +194,28 @@ def _needs_data(spec: Bins) -> bool:
     return isinstance(spec, QuantileBins)
 
 
+def _auto_dims(names: Sequence[str], scan: _Scan, max_cells: int) -> tuple[Dimension, ...]:
+    """The automatic grid's dimensions (:mod:`core.grid.auto`), with a note saying so."""
+    cap = auto_cell_cap(scan.rows, max_cells)
+    plan = plan_bins([max(len(v), 1) for v in scan.values], cap)
+    dims = []
+    for k, (name, bins) in enumerate(zip(names, plan, strict=True)):
+        spec: Bins = (
+            DiscreteBins(kind="discrete")
+            if bins is None
+            else QuantileBins(kind="quantile", bins=bins)
+        )
+        d = _dimension(name, spec, scan.states.rows[:, k], scan.values[k], scan.rows, max_cells)
+        note = f"{AUTO_NOTE} (at most {cap} cells for {scan.rows} rows): {d.note}"
+        dims.append(Dimension(name, d.kind, d.points, note))
+    return tuple(dims)
+
+
 def fit_grid(
-    spec: GridSpec,
+    spec: GridSpec | None,
     source: Callable[[], Iterator[pd.DataFrame]],
     *,
+    state: Sequence[str] = (),
     action_labels: Sequence[str] | None = None,
     max_cells: int = DEFAULT_MAX_CELLS,
     max_actions: int = DEFAULT_MAX_ACTIONS,
@@ -213,7 +233,9 @@ def fit_grid(
 
     Args:
         spec: The grid spec; the cell index is row-major over ``spec.dims`` in that order.
+            None: the automatic grid of :mod:`core.grid.auto` over ``state``, in that order.
         source: Returns a fresh iterator over canonical chunks (see :mod:`core.table`).
+        state: The log's state keys; needed (only) when ``spec`` is None.
         action_labels: The log's categorical action labels (``LogSpec.action_labels``): the
             actions are then the label indices ``0 .. len - 1``, all of them, seen or not.
         max_cells: Cap on the number of cells.
@@ -227,24 +249,32 @@ def fit_grid(
     Raises:
         SpecError: The spec does not fit the data or the caps.
     """
-    names = [d.name for d in spec.dims]
-    fixed_actions = spec.action is not None or action_labels is not None
-    needs = any(_needs_data(d) for d in spec.dims) or not fixed_actions
-    if spec.action is not None:
-        needs = needs or _needs_data(spec.action)
+    names = list(state) if spec is None else [d.name for d in spec.dims]
+    if not names:
+        msg = "an automatic grid needs the log's state keys, got none"
+        raise SpecError(msg)
+    binned_action = None if spec is None else spec.action
+    fixed_actions = binned_action is not None or action_labels is not None
+    needs = spec is None or any(_needs_data(d) for d in spec.dims) or not fixed_actions
+    if binned_action is not None:
+        needs = needs or _needs_data(binned_action)
     if needs:
         cap = max(max_cells, max_actions)
         scan = _scan(source(), names, sample_size, cap, progress)
     else:
         scan = _Scan(_Reservoir(0, len(names)), [set() for _ in names], _Reservoir(0, 1), set())
-    dims = tuple(
-        _dimension(n, d, scan.states.rows[:, k], scan.values[k], scan.rows, max_cells)
-        for k, (n, d) in enumerate(zip(names, spec.dims, strict=True))
+    dims = (
+        _auto_dims(names, scan, max_cells)
+        if spec is None
+        else tuple(
+            _dimension(n, d, scan.states.rows[:, k], scan.values[k], scan.rows, max_cells)
+            for k, (n, d) in enumerate(zip(names, spec.dims, strict=True))
+        )
     )
-    if spec.action is not None:
+    if binned_action is not None:
         action = _dimension(
             "action",
-            spec.action,
+            binned_action,
             scan.actions.rows[:, 0],
             scan.action_values,
             scan.rows,

@@ -46,8 +46,14 @@ class PipelineSpec(SpecModel):
             }
         ],
     )
-    grid: GridSpec = Field(
-        description="How to discretise the state (and action).",
+    grid: GridSpec | None = Field(
+        default=None,
+        description=(
+            "How to discretise the state (and action); default an automatic grid: a "
+            "dimension with few distinct values keeps them, the others get equal-frequency "
+            "bins, at most 4096 cells and one cell per 20 rows; the report's spec then holds "
+            "the edges chosen."
+        ),
         examples=[{"dims": [{"name": "s", "kind": "discrete"}]}],
     )
     estimator: EstimatorSpec = Field(
@@ -66,7 +72,7 @@ class PipelineSpec(SpecModel):
     @model_validator(mode="after")
     def _check_grid_matches_log(self) -> Self:
         """Require one grid dimension per state key, and no other."""
-        problems = GridMismatch.of(self.grid, self.log).problems
+        problems = [] if self.grid is None else GridMismatch.of(self.grid, self.log).problems
         start = self.solve.start
         if isinstance(start, StatesStart):
             width = start.width_problem(self.log.state, location="solve.start")

@@ -16,6 +16,7 @@ from typing import Any
 
 import jinja2
 
+from core.grid import AUTO_NOTE
 from core.report import Report, ReportWarning, Solution
 from core.warning_codes import warning_detail
 from service.report_html import _plots
@@ -119,6 +120,7 @@ def render_report(
         "action_plot": _plots.action_plot(report, report.solutions),
         "model_check_plot": _plots.model_check_plot(report.model_check),
         "warnings": warnings,
+        "auto_grid": [f"{d.name}: {d.note}" for d in report.dims if d.note.startswith(AUTO_NOTE)],
         "spec": json.dumps(report.spec.model_dump(mode="json"), indent=2, ensure_ascii=False),
         "versions": _versions(),
         "rendered": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
