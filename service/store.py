@@ -41,7 +41,8 @@ __all__ = [
     "utc_now",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2 added ``jobs.stage``; :meth:`Store.initialize` migrates a version-1 database."""
 
 TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 
@@ -69,6 +70,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     progress REAL NOT NULL DEFAULT 0,
     iteration INTEGER,
     residual REAL,
+    stage TEXT,
     error TEXT,
     cancel_requested INTEGER NOT NULL DEFAULT 0,
     started_at TEXT,
@@ -129,6 +131,8 @@ class JobRow:
         progress: Fraction done, in [0, 1].
         iteration: Solver iteration (solves only).
         residual: Solver residual of the last iteration (solves only).
+        stage: What the job is doing now (``read``, ``grid``, ``count``, ``fit``,
+            ``solve ξ k of n``, ``evaluate``, ``check``); None before its first stage.
         error: A problem object (RFC 9457 members) when failed or cancelled.
         cancel_requested: Whether cancellation was asked for.
         started_at: When a worker picked it up.
@@ -143,6 +147,7 @@ class JobRow:
     progress: float = 0.0
     iteration: int | None = None
     residual: float | None = None
+    stage: str | None = None
     error: dict[str, Any] | None = None
     cancel_requested: bool = False
     started_at: str | None = None
@@ -181,6 +186,7 @@ def _job(row: sqlite3.Row) -> JobRow:
         progress=row["progress"],
         iteration=row["iteration"],
         residual=row["residual"],
+        stage=row["stage"],
         error=_loads(row["error"]),
         cancel_requested=bool(row["cancel_requested"]),
         started_at=row["started_at"],
@@ -291,6 +297,8 @@ class Store:
     def initialize(self) -> None:
         """Create the schema if needed, switch to WAL, and check the schema version.
 
+        A version-1 database is migrated in place (it gains ``jobs.stage``).
+
         Raises:
             RuntimeError: The database was written by a newer SigmaQ (unknown schema).
         """
@@ -303,6 +311,10 @@ class Store:
             row = conn.execute("SELECT version FROM schema_version").fetchone()
             if row is None:
                 conn.execute("INSERT INTO schema_version (version) VALUES (?)", (SCHEMA_VERSION,))
+            elif row["version"] == 1:
+                # Version 1 had no stage column; the existing jobs keep a NULL stage.
+                conn.execute("ALTER TABLE jobs ADD COLUMN stage TEXT")
+                conn.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
             elif row["version"] != SCHEMA_VERSION:
                 msg = (
                     f"database {str(self.path)!r} has schema version {row['version']}, "
@@ -413,14 +425,23 @@ class Store:
         return cur.rowcount == 1
 
     def report_progress(
-        self, job_id: str, progress: float, iteration: int | None, residual: float | None
+        self,
+        job_id: str,
+        progress: float,
+        iteration: int | None,
+        residual: float | None,
+        *,
+        stage: str | None = None,
     ) -> bool:
-        """Record a running job's progress; return whether cancellation was requested."""
+        """Record a running job's progress; return whether cancellation was requested.
+
+        ``stage`` None keeps the job's current stage.
+        """
         with self._transaction() as conn:
             conn.execute(
-                "UPDATE jobs SET progress = ?, iteration = ?, residual = ? "
-                "WHERE id = ? AND status = 'running'",
-                (progress, iteration, residual, job_id),
+                "UPDATE jobs SET progress = ?, iteration = ?, residual = ?, "
+                "stage = COALESCE(?, stage) WHERE id = ? AND status = 'running'",
+                (progress, iteration, residual, stage, job_id),
             )
             row = conn.execute(
                 "SELECT cancel_requested FROM jobs WHERE id = ?", (job_id,)

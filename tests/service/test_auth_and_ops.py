@@ -10,6 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.main import create_app
+from service.store import SCHEMA_VERSION
 from tests.service.conftest import make_settings, problem
 
 KEY = "s3cret-key"
@@ -72,7 +73,7 @@ def test_without_configured_keys_no_key_is_needed(client: TestClient) -> None:
 
 
 def test_healthz_reports_the_schema_version(client: TestClient) -> None:
-    assert client.get("/healthz").json() == {"status": "ok", "schema_version": 1}
+    assert client.get("/healthz").json() == {"status": "ok", "schema_version": SCHEMA_VERSION}
 
 
 def test_metrics_count_requests_by_route_and_report_jobs(client: TestClient) -> None:

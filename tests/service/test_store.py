@@ -50,7 +50,9 @@ def test_the_schema_is_created_in_wal_mode_with_its_version(store: Store) -> Non
 def test_a_database_of_another_schema_version_is_refused(store: Store) -> None:
     with sqlite3.connect(store.path) as conn:
         conn.execute("UPDATE schema_version SET version = 99")
-    msg = f"database {str(store.path)!r} has schema version 99, this SigmaQ expects 1"
+    msg = (
+        f"database {str(store.path)!r} has schema version 99, this SigmaQ expects {SCHEMA_VERSION}"
+    )
     with pytest.raises(RuntimeError, match=f"^{re.escape(msg)}$"):
         store.initialize()
 
