@@ -37,6 +37,7 @@ from core.improvement import (
     improvement_moments,
 )
 from core.spec import ImprovementSpec, SolveSpec
+from core.stages import CHECK, FIT, StageCallback, solve_stage
 from core.validation import (
     ModelCheck,
     Split,
@@ -250,6 +251,7 @@ def improve(
     start: NDArray[np.float64],
     *,
     policies: list[NDArray[np.float64]] | None = None,
+    stage: StageCallback | None = None,
 ) -> Stage:
     """Split the log, choose (or take) the policies, claim ΔV and validate.
 
@@ -259,6 +261,7 @@ def improve(
         start: Shape ``(S,)``; the start distribution d0.
         policies: With objective ``"certain-optimal"``: the solved policy per ξ, whose
             claims are then the model's, uncorrected; None runs the improvement method.
+        stage: Told ``fit``, ``solve ξ 1-n of n`` (the method's sweep) and ``check``.
 
     Returns:
         The stage's results.
@@ -268,8 +271,12 @@ def improve(
     batch = fitted.batch()
     split = holdout(batch, default_horizon(solve.gamma), rng, every=spec.validation_every)
     counts = split.train.counts()
+    tell = stage or (lambda _: None)
+    n = len(solve.xis)
     if policies is None:
+        tell(FIT)
         model = fit_observed(counts, alpha=spec.alpha, gamma=solve.gamma)
+        tell(solve_stage(1, n, n))
         choices = METHODS[spec.method](split.train, model, start, solve)
         name: str = spec.method
     else:
@@ -279,6 +286,7 @@ def improve(
             for p, xi in zip(policies, solve.xis, strict=True)
         ]
         name = "certain-optimal"
+    tell(CHECK)
     outcomes = []
     for c in choices:
         checked = None

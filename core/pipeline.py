@@ -40,6 +40,7 @@ from core.spec import (
     StatesStart,
     UniformStart,
 )
+from core.stages import CHECK, EVALUATE, FIT, READ, StageCallback, fit_stages, solve_stage
 
 __all__ = ["FittedModel", "PolicyLookup", "act", "fit_model", "run", "solve_model"]
 
@@ -75,7 +76,11 @@ class _Progress:
 
 
 def solve_model(
-    model: FittedModel, solve: SolveSpec, *, progress: SolveProgress | None = None
+    model: FittedModel,
+    solve: SolveSpec,
+    *,
+    progress: SolveProgress | None = None,
+    stage: StageCallback | None = None,
 ) -> Report:
     """Solve the fitted model for every ξ of the solve spec and build the report.
 
@@ -92,6 +97,9 @@ def solve_model(
         solve: The solve spec (ξ or a list of ξ).
         progress: Called as ``progress(fraction, iteration, residual)`` during the solves;
             if it raises, the solve stops with that exception (how the service cancels).
+        stage: Told each stage as it begins (:mod:`core.stages`): certain-optimal ``fit``,
+            ``solve ξ k of n`` per ξ, ``evaluate``, ``check``; improvement ``fit``,
+            ``solve ξ 1-n of n``, ``check``, ``evaluate``. If it raises, the solve stops.
 
     Returns:
         The report.
@@ -102,7 +110,9 @@ def solve_model(
     """
     start, start_text, start_warn = _start(model, solve)
     if solve.objective == "improvement":
-        return _improvement_report(model, solve, start, start_text, start_warn, progress)
+        return _improvement_report(model, solve, start, start_text, start_warn, progress, stage)
+    tell = stage or (lambda _: None)
+    tell(FIT)
     estimate = model.estimate()
     xis = solve.xis
     track = _Progress(progress, len(xis) + (0 not in xis) + 2)
@@ -123,7 +133,11 @@ def solve_model(
         track.finish(result.nit, float(result.residuals[-1]) if result.nit else 0.0)
         return result
 
-    results = [run_one(x) for x in xis]
+    results = []
+    for k, xi in enumerate(xis, start=1):
+        tell(solve_stage(k, len(xis)))
+        results.append(run_one(xi))
+    tell(EVALUATE)
     zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
     behaviour = solvers.evaluate(
         estimate,
@@ -133,7 +147,8 @@ def solve_model(
         start=start,
     )
     track.finish(0, behaviour.residual)
-    stage = improve(model, solve, start, policies=[r.policy for r in results])
+    tell(CHECK)
+    checked = improve(model, solve, start, policies=[r.policy for r in results])
     track.finish(0, 0.0)
     return assemble_report(
         model,
@@ -142,7 +157,7 @@ def solve_model(
         solved=[Solved.from_result(r) for r in results],
         zero=zero.evaluation,
         behaviour=behaviour,
-        stage=stage,
+        stage=checked,
         start_text=start_text,
         start_warnings=start_warn,
     )
@@ -155,11 +170,14 @@ def _improvement_report(
     start_text: str,
     start_warn: list[ReportWarning],
     progress: SolveProgress | None,
+    tell: StageCallback | None,
 ) -> Report:
     """The report of objective ``"improvement"``: choose, evaluate and check per ξ."""
     track = _Progress(progress, 2)
-    stage = improve(model, solve, start)
+    stage = improve(model, solve, start, stage=tell)
     track.finish(0, 0.0)
+    if tell is not None:
+        tell(EVALUATE)
     n_states = model.grid.n_cells
     method: Literal["full", "diagonal"] = (
         "full"
@@ -204,6 +222,7 @@ def run(
     *,
     fit_progress: FitProgress | None = None,
     solve_progress: SolveProgress | None = None,
+    stage: StageCallback | None = None,
     chunk_rows: int = 500_000,
     holdout: float = 0.0,
     seed: int = 0,
@@ -216,6 +235,8 @@ def run(
         spec: The whole pipeline spec.
         fit_progress: See :func:`fit_model`.
         solve_progress: See :func:`solve_model`.
+        stage: See :func:`solve_model`; told the fit's stages too (``read`` when the log is
+            opened, then ``grid`` and ``count`` as :func:`fit_model` reports its passes).
         chunk_rows: Rows per chunk read from the log.
         holdout: See :func:`fit_model`.
         seed: See :func:`fit_model`.
@@ -229,17 +250,19 @@ def run(
     def source() -> Iterator[pd.DataFrame]:
         return read_log(log_path, spec.log, chunk_rows=chunk_rows)
 
+    if stage is not None:
+        stage(READ)
     model = fit_model(
         source,
         spec.log,
         spec.grid,
         spec.estimator,
-        progress=fit_progress,
+        progress=fit_progress if stage is None else fit_stages(stage, fit_progress),
         holdout=holdout,
         seed=seed,
         max_cells=max_cells,
     )
-    return solve_model(model, spec.solve, progress=solve_progress)
+    return solve_model(model, spec.solve, progress=solve_progress, stage=stage)
 
 
 def _start(

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
@@ -26,40 +25,6 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DATA_DIR_IN_USE = 4
-
-_PROGRESS_AFTER = 2.0
-"""Seconds before progress lines start (short runs stay quiet) and between two lines."""
-
-
-class _Progress:
-    """Throttled progress lines on stderr for long runs."""
-
-    def __init__(self, stream: TextIO, quiet: bool) -> None:
-        self._stream = stream
-        self._quiet = quiet
-        self._start = time.monotonic()
-        self._last = self._start
-
-    def _due(self) -> bool:
-        now = time.monotonic()
-        if self._quiet or now - self._start < _PROGRESS_AFTER or now - self._last < _PROGRESS_AFTER:
-            return False
-        self._last = now
-        return True
-
-    def fit(self, stage: str, rows: int) -> None:
-        if self._due():
-            what = "fitting the grid" if stage == "grid" else "counting transitions"
-            print(f"sigmaq: {what}: {rows} rows read", file=self._stream, flush=True)
-
-    def solve(self, fraction: float, iteration: int, residual: float) -> None:
-        if self._due():
-            print(
-                f"sigmaq: solving: {100 * fraction:.0f} % (iteration {iteration}, "
-                f"residual {residual:.3g})",
-                file=self._stream,
-                flush=True,
-            )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -91,7 +56,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     solve.add_argument("--seed", type=int, default=0, help="seed of the hold-out (default 0)")
     solve.add_argument("--max-cells", type=int, help="cap on the number of grid cells")
-    solve.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    solve.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar or summary on stderr (the bar shows only on a terminal)",
+    )
 
     report = sub.add_parser("report", help="render a report JSON as the HTML review page")
     report.add_argument("report", type=Path, metavar="REPORT", help="a report JSON file")
@@ -111,6 +80,7 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from core.pipeline import run
     from core.report import policy_table
     from core.spec import load_spec, parse_spec
+    from service.cli_progress import RunProgress
 
     spec = load_spec(args.spec)
     if args.xi is not None:
@@ -118,11 +88,18 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         data = spec.model_dump(mode="json")
         data["solve"]["xi"] = args.xi[0] if len(args.xi) == 1 else list(args.xi)
         spec = parse_spec(data, source=f"{args.spec} with --xi {args.xi!r}")
-    progress = _Progress(err, args.quiet)
     kwargs: dict[str, Any] = {"holdout": args.holdout, "seed": args.seed}
     if args.max_cells is not None:
         kwargs["max_cells"] = args.max_cells
-    report = run(args.log, spec, fit_progress=progress.fit, solve_progress=progress.solve, **kwargs)
+    with RunProgress.for_stream(err, quiet=args.quiet) as bar:
+        report = run(
+            args.log,
+            spec,
+            fit_progress=bar.fit,
+            solve_progress=bar.solve,
+            stage=bar.stage,
+            **kwargs,
+        )
     text = report.model_dump_json(indent=2) + "\n"
     if args.out is None:
         out.write(text)

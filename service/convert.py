@@ -31,6 +31,7 @@ def job_public(row: JobRow) -> JobPublic:
         progress=row.progress,
         iteration=row.iteration,
         residual=row.residual,
+        stage=row.stage,
         error=_problem(row.error),
         cancel_requested=row.cancel_requested,
         created_at=row.created_at,

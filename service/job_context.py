@@ -36,6 +36,9 @@ class Progress(Protocol):
     ) -> None:
         """Record progress ``fraction`` in [0, 1]; ``iteration`` and ``residual`` of a solve."""
 
+    def stage(self, name: str) -> None:
+        """Record that stage ``name`` (:mod:`core.stages`) begins."""
+
 
 class JobCancelled(Exception):
     """Raised from a progress callback to stop a job whose cancellation was requested."""
@@ -70,6 +73,7 @@ class ProgressReporter:
     """A progress callback that writes to the job row, throttled, and checks cancellation.
 
     Called as ``reporter(fraction, iteration, residual)``; the last two are for solves.
+    ``reporter.stage(name)`` records the stage that begins (written unthrottled).
     Writes happen at most every ``interval`` seconds, and when the flag is found set the call
     raises :class:`JobCancelled`, which unwinds the computation.
     """
@@ -79,6 +83,10 @@ class ProgressReporter:
         self._job_id = job_id
         self._interval = interval
         self._last = time.monotonic()
+        # The last figures written, which a stage change keeps.
+        self._fraction = 0.0
+        self._iteration: int | None = None
+        self._residual: float | None = None
 
     def __call__(
         self, fraction: float, iteration: int | None = None, residual: float | None = None
@@ -91,5 +99,12 @@ class ProgressReporter:
         value = min(max(float(fraction), 0.0), 1.0)
         res = None if residual is None else float(residual)
         it = None if iteration is None else int(iteration)
+        self._fraction, self._iteration, self._residual = value, it, res
         if self._store.report_progress(self._job_id, value, it, res):
+            raise JobCancelled
+
+    def stage(self, name: str) -> None:
+        """Record that stage ``name`` begins, at once (stages are few); raise if cancelled."""
+        figures = (self._fraction, self._iteration, self._residual)
+        if self._store.report_progress(self._job_id, *figures, stage=name):
             raise JobCancelled

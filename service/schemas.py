@@ -123,6 +123,15 @@ class JobPublic(_Schema):
     )
     status: JobStatus = Field(description="Where the job is.", examples=["running"])
     progress: float = Field(ge=0.0, le=1.0, description="Fraction done.", examples=[0.4])
+    stage: str | None = Field(
+        default=None,
+        description=(
+            "What the job is doing now: read (ingest), grid and count (fit), then fit, "
+            "'solve ξ k of n' (or 'solve ξ 1-n of n' when the improvement method chooses the "
+            "sweep at once), evaluate and check (solve); null before its first stage."
+        ),
+        examples=["solve ξ 2 of 3"],
+    )
     iteration: int | None = Field(
         default=None, description="Solver iteration (solves only).", examples=[120]
     )

@@ -27,6 +27,7 @@ from core.pipeline import FittedModel, fit_model, solve_model
 from core.report import Report
 from core.report.assemble import coverage_warnings
 from core.spec import LogSpec
+from core.stages import READ, fit_stages
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
@@ -84,6 +85,8 @@ def ingest_dataset(
     stats = LogStats()
     source = directory / SOURCE
     limits = ingest_limits(context.ingest_memory_bytes, context.ingest_seconds, file=_UPLOAD)
+    if progress is not None:
+        progress.stage(READ)
     with atomic_path(directory / TABLE) as tmp, limits as check:
         writer: pq.ParquetWriter | None = None
         try:
@@ -148,7 +151,7 @@ def fit_dataset_model(
         request.log,
         request.grid,
         request.estimator,
-        progress=on_rows,
+        progress=on_rows if progress is None else fit_stages(progress.stage, on_rows),
         max_cells=context.max_cells,
     )
     directory = resource_dir(context.data_dir, "model", model_id)
@@ -213,7 +216,9 @@ def solve_policy(
         A small summary for the row: ξ values, whether every solve converged.
     """
     model = load_model(context.data_dir, request.model_id)
-    report = solve_model(model, request.solve, progress=progress)
+    report = solve_model(
+        model, request.solve, progress=progress, stage=None if progress is None else progress.stage
+    )
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / REPORT, report.model_dump(mode="json"))

@@ -149,9 +149,17 @@ def test_a_solve_reports_progress_iteration_and_residual(
     seen: list[tuple[float, int | None, float | None]] = []
     original = Store.report_progress
 
-    def spy(self: Store, job_id: str, p: float, it: int | None, res: float | None) -> bool:
+    def spy(
+        self: Store,
+        job_id: str,
+        p: float,
+        it: int | None,
+        res: float | None,
+        *,
+        stage: str | None = None,
+    ) -> bool:
         seen.append((p, it, res))
-        return original(self, job_id, p, it, res)
+        return original(self, job_id, p, it, res, stage=stage)
 
     monkeypatch.setattr(Store, "report_progress", spy)
     executor.release()
