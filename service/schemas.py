@@ -123,6 +123,15 @@ class JobPublic(_Schema):
     )
     status: JobStatus = Field(description="Where the job is.", examples=["running"])
     progress: float = Field(ge=0.0, le=1.0, description="Fraction done.", examples=[0.4])
+    stage: str | None = Field(
+        default=None,
+        description=(
+            "What the job is doing now: read (ingest), grid and count (fit), then fit, "
+            "'solve ξ k of n' (or 'solve ξ 1-n of n' when the improvement method chooses the "
+            "sweep at once), evaluate and check (solve); null before its first stage."
+        ),
+        examples=["solve ξ 2 of 3"],
+    )
     iteration: int | None = Field(
         default=None, description="Solver iteration (solves only).", examples=[120]
     )
@@ -237,8 +246,14 @@ class ModelCreate(_Schema):
     """Discretise a dataset with a grid and fit an estimator on it."""
 
     dataset_id: str = Field(description="The dataset to fit on.", examples=["ds_3f9a0c2e1b7d4a65"])
-    grid: GridSpec = Field(
-        description="How to discretise the state (and action).", examples=[_GRID_EXAMPLE]
+    grid: GridSpec | None = Field(
+        default=None,
+        description=(
+            "How to discretise the state (and action); default an automatic grid (few distinct "
+            "values kept, equal-frequency bins otherwise, at most 4096 cells and one per 20 "
+            "rows; the summary's edges are the ones chosen)."
+        ),
+        examples=[_GRID_EXAMPLE],
     )
     estimator: EstimatorSpec = Field(
         default_factory=EstimatorSpec,
@@ -332,7 +347,9 @@ class ModelPublic(_Schema):
     dataset_id: str = Field(
         description="The dataset it was fitted on.", examples=["ds_3f9a0c2e1b7d4a65"]
     )
-    grid: GridSpec = Field(description="The grid as requested.", examples=[_GRID_EXAMPLE])
+    grid: GridSpec | None = Field(
+        description="The grid as requested (null: the automatic grid).", examples=[_GRID_EXAMPLE]
+    )
     estimator: EstimatorSpec = Field(
         description="The estimator as requested.", examples=[_ESTIMATOR_EXAMPLE]
     )

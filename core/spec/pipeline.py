@@ -46,8 +46,14 @@ class PipelineSpec(SpecModel):
             }
         ],
     )
-    grid: GridSpec = Field(
-        description="How to discretise the state (and action).",
+    grid: GridSpec | None = Field(
+        default=None,
+        description=(
+            "How to discretise the state (and action); default an automatic grid: a "
+            "dimension with few distinct values keeps them, the others get equal-frequency "
+            "bins, at most 4096 cells and one cell per 20 rows; the report's spec then holds "
+            "the edges chosen."
+        ),
         examples=[{"dims": [{"name": "s", "kind": "discrete"}]}],
     )
     estimator: EstimatorSpec = Field(
@@ -58,14 +64,15 @@ class PipelineSpec(SpecModel):
         ],
     )
     solve: SolveSpec = Field(
-        description="What to solve.",
+        default_factory=SolveSpec,
+        description="What to solve; default every solve option at its default.",
         examples=[{"xi": 1.0, "gamma": 0.975, "method": "full", "policy": "stochastic"}],
     )
 
     @model_validator(mode="after")
     def _check_grid_matches_log(self) -> Self:
         """Require one grid dimension per state key, and no other."""
-        problems = GridMismatch.of(self.grid, self.log).problems
+        problems = [] if self.grid is None else GridMismatch.of(self.grid, self.log).problems
         start = self.solve.start
         if isinstance(start, StatesStart):
             width = start.width_problem(self.log.state, location="solve.start")

@@ -16,7 +16,9 @@ from typing import Any
 
 import jinja2
 
-from core.report import Report, Solution
+from core.grid import AUTO_NOTE
+from core.report import Report, ReportWarning, Solution
+from core.warning_codes import warning_detail
 from service.report_html import _plots
 from service.report_html._improvement import improvement_of
 from service.report_html._maps import departures, map_axes
@@ -71,6 +73,11 @@ def _versions() -> dict[str, str]:
     return found
 
 
+def _warning_row(xi: float | None, w: ReportWarning) -> dict[str, Any]:
+    """One row of the warnings table: the finding and, in its own column, the remedy."""
+    return {"xi": xi, "w": w, "finding": warning_detail(w.message), "remedy": remedy(w.code)}
+
+
 def render_report(
     report: Report, *, map_dims: Sequence[str] | None = None, source: str | None = None
 ) -> str:
@@ -91,12 +98,8 @@ def render_report(
     """
     axes = map_axes(report, map_dims)
     first = report.solutions[0]
-    warnings: list[dict[str, Any]] = [
-        {"xi": None, "w": w, "remedy": remedy(w.code)} for w in report.warnings
-    ]
-    warnings += [
-        {"xi": s.xi, "w": w, "remedy": remedy(w.code)} for s in report.solutions for w in s.warnings
-    ]
+    warnings: list[dict[str, Any]] = [_warning_row(None, w) for w in report.warnings]
+    warnings += [_warning_row(s.xi, w) for s in report.solutions for w in s.warnings]
     policies = [
         {
             "solution": s,
@@ -117,6 +120,7 @@ def render_report(
         "action_plot": _plots.action_plot(report, report.solutions),
         "model_check_plot": _plots.model_check_plot(report.model_check),
         "warnings": warnings,
+        "auto_grid": [f"{d.name}: {d.note}" for d in report.dims if d.note.startswith(AUTO_NOTE)],
         "spec": json.dumps(report.spec.model_dump(mode="json"), indent=2, ensure_ascii=False),
         "versions": _versions(),
         "rendered": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
