@@ -1,12 +1,14 @@
-"""Suite-wide hooks: the run's last lines name the browser tests' screenshots."""
+"""Suite-wide hooks and fixtures: browser screenshots at the end, a throwaway PostgreSQL."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 
 import pytest
 
 from tests.browser._browser import artifacts_dir
+from tests.postgres import new_database, throwaway_postgres
 
 _STARTED = time.time()
 
@@ -19,3 +21,16 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
         terminalreporter.write_sep("-", "browser screenshots")
         for path in shots:
             terminalreporter.write_line(str(path))
+
+
+@pytest.fixture(scope="session")
+def postgres_server() -> Iterator[str]:
+    """A PostgreSQL server for this test session (its URL), started on first use."""
+    with throwaway_postgres() as url:
+        yield url
+
+
+@pytest.fixture
+def postgres_url(postgres_server: str) -> str:
+    """The URL of an empty PostgreSQL database of this test's own."""
+    return new_database(postgres_server)

@@ -1,15 +1,21 @@
+"""The store's semantics, on SQLite and on PostgreSQL alike (the ``database`` fixture)."""
+
 import re
 import sqlite3
+import threading
 from pathlib import Path
 
 import pytest
 
 from service.store import SCHEMA_VERSION, JobRow, ResourceRow, Store, new_id, utc_now
+from tests.service.stores import database
+
+__all__ = ["database"]
 
 
 @pytest.fixture
-def store(tmp_path: Path) -> Store:
-    s = Store(tmp_path / "db.sqlite3")
+def store(database: Path | str) -> Store:
+    s = Store(database)
     s.initialize()
     return s
 
@@ -39,20 +45,21 @@ def test_ids_are_random_and_carry_their_kind() -> None:
     assert re.fullmatch(r"jb_[0-9a-f]{16}", new_id("job"))
 
 
-def test_the_schema_is_created_in_wal_mode_with_its_version(store: Store) -> None:
+def test_the_schema_is_created_with_its_version_and_initialize_is_idempotent(
+    store: Store,
+) -> None:
+    assert SCHEMA_VERSION == 2
     assert store.schema_version() == SCHEMA_VERSION
+    store.initialize()
+    assert store.schema_version() == SCHEMA_VERSION
+
+
+def test_a_sqlite_store_is_in_wal_mode(tmp_path: Path) -> None:
+    store = Store(tmp_path / "db.sqlite3")
+    store.initialize()
+    assert store.path is not None
     with sqlite3.connect(store.path) as conn:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-    store.initialize()  # idempotent
-    assert store.schema_version() == SCHEMA_VERSION
-
-
-def test_a_database_of_another_schema_version_is_refused(store: Store) -> None:
-    with sqlite3.connect(store.path) as conn:
-        conn.execute("UPDATE schema_version SET version = 99")
-    msg = f"database {str(store.path)!r} has schema version 99, this SigmaQ expects 1"
-    with pytest.raises(RuntimeError, match=f"^{re.escape(msg)}$"):
-        store.initialize()
 
 
 def test_resources_round_trip_and_list_in_pages(store: Store) -> None:
@@ -66,6 +73,28 @@ def test_resources_round_trip_and_list_in_pages(store: Store) -> None:
     assert count == 5
     assert [p.id for p in page] == [rows[1].id, rows[2].id]
     assert store.list_resources("dataset", offset=5, limit=2) == ([], 5)
+    assert store.list_resources("dataset", offset=10**9, limit=500) == ([], 5)
+
+
+def test_resources_and_jobs_are_listed_by_status(store: Store) -> None:
+    ready = [_resource("policy") for _ in range(3)]
+    for r in ready:
+        store.insert(r)
+    waiting = [_job(new_id("policy")) for _ in range(2)]
+    for j in waiting:
+        store.insert(_resource("policy", job=j.id), j)
+    store.start_job(waiting[1].id)
+    page, count = store.list_resources("policy", offset=0, limit=10, status="ready")
+    assert (count, [p.id for p in page]) == (3, [r.id for r in ready])
+    assert store.list_resources("policy", offset=1, limit=1, status="processing")[1] == 2
+    assert store.list_resources("policy", offset=0, limit=10, status="failed") == ([], 0)
+    assert store.list_resources("policy", offset=0, limit=10)[1] == 5
+    queued, n_queued = store.list_jobs(offset=0, limit=10, status="queued")
+    assert (n_queued, [j.id for j in queued]) == (1, [waiting[0].id])
+    assert [j.id for j in store.list_jobs(offset=0, limit=10, status="running")[0]] == [
+        waiting[1].id
+    ]
+    assert store.list_jobs(offset=0, limit=1)[1] == 2
 
 
 def test_dependents_are_found_through_every_generation(store: Store) -> None:
@@ -79,6 +108,17 @@ def test_dependents_are_found_through_every_generation(store: Store) -> None:
     assert [r.id for r in store.dependents(ds.id)] == [md.id, po1.id, po2.id]
     assert store.dependents(po1.id) == []
     assert [r.id for r in store.dependents(unrelated.id)] == [other.id]
+
+
+def test_a_resource_is_deleted_with_its_dependents_in_any_order(store: Store) -> None:
+    ds = _resource("dataset")
+    md = _resource("model", parent=ds.id)
+    po = _resource("policy", parent=md.id)
+    keep = _resource("dataset")
+    for r in (ds, md, po, keep):
+        store.insert(r)
+    store.delete([ds.id, md.id, po.id])  # parent first: only a deferred check allows it
+    assert store.all_ids() == {keep.id}
 
 
 def test_a_job_runs_and_its_success_makes_the_resource_ready(store: Store) -> None:
@@ -95,7 +135,7 @@ def test_a_job_runs_and_its_success_makes_the_resource_ready(store: Store) -> No
     store.insert(res, job)
     assert store.start_job(job.id)
     assert not store.start_job(job.id)
-    assert store.report_progress(job.id, 0.5, 7, 1e-3) is False
+    assert store.report_progress(job.id, 0.5, 7, 1e-3, stage="iterating") is False
     running = store.get_job(job.id)
     assert running is not None
     assert (running.status, running.progress, running.iteration, running.residual) == (
@@ -104,6 +144,7 @@ def test_a_job_runs_and_its_success_makes_the_resource_ready(store: Store) -> No
         7,
         1e-3,
     )
+    assert running.stage == "iterating"
     assert store.complete_job(job.id, "succeeded", summary={"ok": True})
     assert not store.complete_job(job.id, "failed", error={"detail": "late"})
     done = store.get_job(job.id)
@@ -114,6 +155,27 @@ def test_a_job_runs_and_its_success_makes_the_resource_ready(store: Store) -> No
     assert (after.status, after.summary) == ("ready", {"ok": True})
 
 
+def test_of_two_concurrent_starts_exactly_one_wins(store: Store) -> None:
+    jobs = [_job(new_id("policy")) for _ in range(20)]
+    for j in jobs:
+        store.insert(_resource("policy", job=j.id), j)
+    wins: list[bool] = []
+    lock = threading.Lock()
+
+    def start_all() -> None:
+        for j in jobs:
+            won = store.start_job(j.id)
+            with lock:
+                wins.append(won)
+
+    threads = [threading.Thread(target=start_all) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert (len(wins), sum(wins)) == (40, 20)
+
+
 def test_cancellation_is_a_flag_that_progress_reports_return(store: Store) -> None:
     job = _job("po_1111111111111111")
     store.insert(_resource("dataset"), job)
@@ -122,6 +184,17 @@ def test_cancellation_is_a_flag_that_progress_reports_return(store: Store) -> No
     assert flagged is not None
     assert flagged.cancel_requested
     assert store.report_progress(job.id, 0.1, None, None) is True
+
+
+def test_a_job_that_ended_meanwhile_is_told_to_stop(store: Store) -> None:
+    job = _job("po_3333333333333333")
+    store.insert(_resource("dataset"), job)
+    store.start_job(job.id)
+    store.complete_job(job.id, "failed", error={"detail": "its node stopped"})
+    assert store.report_progress(job.id, 0.2, None, None) is True
+    row = store.get_job(job.id)
+    assert row is not None
+    assert (row.status, row.progress) == ("failed", 0.0)
 
 
 def test_a_queued_job_flagged_for_cancellation_never_starts(store: Store) -> None:

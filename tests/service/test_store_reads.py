@@ -1,4 +1,4 @@
-"""The store's persistent read connection: fresh data, no open transaction, threads, fork."""
+"""The store's pooled connections: fresh data, no open transaction, threads, fork, a new file."""
 
 from __future__ import annotations
 
@@ -12,12 +12,26 @@ from pathlib import Path
 import pytest
 
 from service.store import ResourceRow, Store, new_id, utc_now
+from service.store.engine import engine_for
+from tests.service.stores import database
+
+__all__ = ["database"]
 
 
 @pytest.fixture
 def store(tmp_path: Path) -> Store:
+    """A SQLite store (what these tests check is how SQLite files are read)."""
     s = Store(tmp_path / "db" / "db.sqlite3")
+    assert s.path is not None
     s.path.parent.mkdir()
+    s.initialize()
+    return s
+
+
+@pytest.fixture
+def any_store(database: Path | str) -> Store:
+    """A store on SQLite or PostgreSQL."""
+    s = Store(database)
     s.initialize()
     return s
 
@@ -34,15 +48,15 @@ def _row(resource_id: str) -> ResourceRow:
     )
 
 
-def _insert_in_other_process(db_path: str, resource_id: str) -> None:
-    Store(Path(db_path)).insert(_row(resource_id))
+def _insert_in_other_process(target: Path | str, resource_id: str) -> None:
+    Store(target).insert(_row(resource_id))
 
 
-def _delete_in_other_process(db_path: str, resource_id: str) -> None:
-    Store(Path(db_path)).delete([resource_id])
+def _delete_in_other_process(target: Path | str, resource_id: str) -> None:
+    Store(target).delete([resource_id])
 
 
-def _in_spawned_process(target: object, *args: str) -> None:
+def _in_spawned_process(target: object, *args: object) -> None:
     process = multiprocessing.get_context("spawn").Process(target=target, args=args)
     process.start()
     process.join(timeout=60)
@@ -50,16 +64,17 @@ def _in_spawned_process(target: object, *args: str) -> None:
 
 
 def test_a_read_sees_rows_another_process_wrote_and_deleted_after_the_last_read(
-    store: Store,
+    any_store: Store, database: Path | str
 ) -> None:
+    store = any_store
     resource_id = new_id("dataset")
-    assert store.get("dataset", resource_id) is None  # opens the cached connection
-    _in_spawned_process(_insert_in_other_process, str(store.path), resource_id)
+    assert store.get("dataset", resource_id) is None  # opens a pooled connection
+    _in_spawned_process(_insert_in_other_process, database, resource_id)
     row = store.get("dataset", resource_id)
     assert row is not None
     assert row.request == {"k": "v"}
     assert store.all_ids() == {resource_id}
-    _in_spawned_process(_delete_in_other_process, str(store.path), resource_id)
+    _in_spawned_process(_delete_in_other_process, database, resource_id)
     assert store.get("dataset", resource_id) is None
     assert store.list_resources("dataset", offset=0, limit=10) == ([], 0)
 
@@ -70,6 +85,7 @@ def test_a_read_sees_a_write_of_another_connection_in_the_same_thread(store: Sto
     assert store.all_ids() == {first}
     store.insert(_row(second))
     assert store.all_ids() == {first, second}
+    assert store.path is not None
     with sqlite3.connect(store.path) as conn:
         conn.execute("DELETE FROM resources WHERE id = ?", (first,))
     assert store.all_ids() == {second}
@@ -82,6 +98,7 @@ def test_reads_leave_no_snapshot_open_so_a_checkpoint_can_empty_the_wal(store: S
     assert store.get("dataset", ids[0]) is not None
     assert store.list_resources("dataset", offset=0, limit=2)[1] == 5
     assert store.job_counts()["queued"] == 0
+    assert store.path is not None
     with sqlite3.connect(store.path) as conn:
         busy, wal_frames, checkpointed = conn.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
     # A reader holding a snapshot would make TRUNCATE report busy = 1.
@@ -94,6 +111,7 @@ def test_a_database_deleted_and_created_again_at_the_same_path_is_read_afresh(
     old, new = new_id("dataset"), new_id("dataset")
     store.insert(_row(old))
     assert store.all_ids() == {old}
+    assert store.path is not None
     shutil.rmtree(store.path.parent)
     store.path.parent.mkdir()
     replacement = Store(store.path)
@@ -103,7 +121,8 @@ def test_a_database_deleted_and_created_again_at_the_same_path_is_read_afresh(
     assert store.get("dataset", old) is None
 
 
-def test_each_thread_reads_on_its_own_connection(store: Store) -> None:
+def test_each_thread_reads_on_its_own_connection(any_store: Store) -> None:
+    store = any_store
     resource_id = new_id("dataset")
     store.insert(_row(resource_id))
 
@@ -117,12 +136,12 @@ def test_each_thread_reads_on_its_own_connection(store: Store) -> None:
         assert list(pool.map(read, range(200))) == [resource_id] * 200
 
 
-def test_a_forked_child_reads_on_a_new_connection_and_the_parent_keeps_reading(
+def test_a_forked_child_reads_on_a_new_engine_and_the_parent_keeps_reading(
     store: Store,
 ) -> None:
     before, after = new_id("dataset"), new_id("dataset")
     store.insert(_row(before))
-    parent_connection = id(store._reader())
+    parent_engine = id(engine_for(store.url))
     assert store.all_ids() == {before}
     go_r, go_w = os.pipe()
     pid = os.fork()
@@ -130,7 +149,7 @@ def test_a_forked_child_reads_on_a_new_connection_and_the_parent_keeps_reading(
         code = 1
         try:
             os.read(go_r, 1)
-            fresh = id(store._reader()) != parent_connection
+            fresh = id(engine_for(store.url)) != parent_engine
             code = 0 if fresh and store.all_ids() == {before, after} else 2
         finally:
             os._exit(code)
@@ -140,5 +159,5 @@ def test_a_forked_child_reads_on_a_new_connection_and_the_parent_keeps_reading(
     os.close(go_r)
     os.close(go_w)
     assert os.waitstatus_to_exitcode(status) == 0
-    assert id(store._reader()) == parent_connection
+    assert id(engine_for(store.url)) == parent_engine
     assert store.all_ids() == {before, after}
