@@ -16,23 +16,26 @@ deleted or replaced is dropped at checkout: it would otherwise go on reading the
 
 from __future__ import annotations
 
+import functools
 import os
+import sqlite3
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event, exc
+from sqlalchemy import ClauseElement, Compiled, Engine, create_engine, event, exc
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.pool import ConnectionPoolEntry, PoolProxiedConnection
 
-__all__ = ["database_url", "engine_for", "is_sqlite", "sqlite_path"]
+__all__ = ["SqliteReader", "database_url", "engine_for", "is_sqlite", "sqlite_path"]
 
 _LOCK = threading.Lock()
-_ENGINES: dict[tuple[int, str], Engine] = {}
+_ENGINES: dict[tuple[int, str], tuple[Engine, SqliteReader | None]] = {}
 # Engines a forked child inherited from its parent. SQLite says never to carry a connection
 # across fork(); the child never uses them and keeps them referenced instead of letting them
 # be closed, since a close is also a use (it may checkpoint the WAL).
-_INHERITED: list[Engine] = []
+_INHERITED: list[tuple[Engine, SqliteReader | None]] = []
 
 
 def database_url(target: Path | str) -> URL:
@@ -64,24 +67,94 @@ def sqlite_path(url: URL) -> Path | None:
 
 def engine_for(url: URL) -> Engine:
     """This process's engine for ``url`` (created on first use)."""
+    return _per_process(url)[0]
+
+
+def sqlite_reader(url: URL) -> SqliteReader | None:
+    """This process's reader of the SQLite database ``url`` (None for PostgreSQL)."""
+    return _per_process(url)[1]
+
+
+def _per_process(url: URL) -> tuple[Engine, SqliteReader | None]:
     key = (os.getpid(), url.render_as_string(hide_password=False))
     with _LOCK:
-        engine = _ENGINES.get(key)
-        if engine is None:
-            for (pid, _), inherited in list(_ENGINES.items()):
+        found = _ENGINES.get(key)
+        if found is None:
+            for (pid, name), inherited in list(_ENGINES.items()):
                 if pid != key[0]:
                     _INHERITED.append(inherited)
-                    del _ENGINES[(pid, _)]
+                    del _ENGINES[(pid, name)]
             path = sqlite_path(url)
-            engine = _postgres_engine(url) if path is None else _sqlite_engine(url, path)
-            _ENGINES[key] = engine
-        return engine
+            if path is None:
+                found = (_postgres_engine(url), None)
+            else:
+                engine = _sqlite_engine(url, path)
+                found = (engine, SqliteReader(engine, path))
+            _ENGINES[key] = found
+        return found
 
 
 def _postgres_engine(url: URL) -> Engine:
     # Overflow connections beyond the pool are closed when returned: the API's thread pool
     # may read from many threads at once, and none should wait for a connection.
     return create_engine(url, pool_size=5, max_overflow=20, pool_timeout=30)
+
+
+def _open_sqlite(path: Path, *, pooled: bool = True) -> sqlite3.Connection:
+    # isolation_level=None: the driver never opens a transaction by itself. A pooled
+    # connection moves between threads (one at a time); a reader's never does.
+    conn = sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=not pooled)
+    for pragma in ("foreign_keys = ON", "busy_timeout = 30000", "synchronous = FULL"):
+        conn.execute(f"PRAGMA {pragma}")
+    return conn
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(statement: ClauseElement, engine: Engine) -> Compiled:
+    # Statements hash by identity: the module-level ones are compiled once per engine.
+    return statement.compile(dialect=engine.dialect)
+
+
+class SqliteReader:
+    """Reads of a SQLite database on one plain ``sqlite3`` connection per thread.
+
+    The hot reads (act and healthz read one row each) cost several times more through
+    SQLAlchemy's connection and result layers than the query itself (bench/README.md,
+    "Store reads"), so reads take this shorter path: the statement is compiled by
+    SQLAlchemy once, and run on the thread's own connection. The connection is in autocommit
+    mode and every read fetches all its rows, so it never holds a snapshot between calls (in
+    WAL mode each read sees every commit before it, by any process); ``query_only`` makes a
+    write through it fail. It is reopened when the file at the path is no longer the one it
+    opened (deleted, or replaced by a new database).
+    """
+
+    def __init__(self, engine: Engine, path: Path) -> None:
+        self._engine = engine
+        self._path = path
+        self._local = threading.local()
+
+    def connection(self) -> sqlite3.Connection:
+        """This thread's read connection, opened on first use."""
+        local = self._local
+        conn: sqlite3.Connection | None = getattr(local, "conn", None)
+        file_id = _file_id(self._path)
+        if conn is not None:
+            if local.file_id == file_id and file_id is not None:
+                return conn
+            conn.close()
+        conn = _open_sqlite(self._path, pooled=False)
+        conn.execute("PRAGMA query_only = ON")
+        local.conn, local.file_id = conn, _file_id(self._path)
+        return conn
+
+    def read(self, statement: ClauseElement, params: Mapping[str, Any]) -> list[dict[str, Any]]:
+        """Every row of ``statement`` with ``params`` (column name → value)."""
+        compiled = _compiled(statement, self._engine)
+        values = {**compiled.params, **params}
+        names = compiled.positiontup or []  # type: ignore[attr-defined]
+        cursor = self.connection().execute(str(compiled), [values[n] for n in names])
+        columns = [d[0] for d in cursor.description]
+        return [dict(zip(columns, row, strict=True)) for row in cursor.fetchall()]
 
 
 def _file_id(path: Path) -> tuple[int, int] | None:
@@ -95,15 +168,11 @@ def _file_id(path: Path) -> tuple[int, int] | None:
 
 def _sqlite_engine(url: URL, path: Path) -> Engine:
     engine = create_engine(
-        url, connect_args={"timeout": 30.0}, pool_size=5, max_overflow=-1, pool_timeout=30
+        url, creator=lambda: _open_sqlite(path), pool_size=5, max_overflow=-1, pool_timeout=30
     )
 
     @event.listens_for(engine, "connect")
     def _setup(dbapi_connection: Any, record: ConnectionPoolEntry) -> None:
-        # isolation_level=None: the driver never opens a transaction by itself.
-        dbapi_connection.isolation_level = None
-        for pragma in ("foreign_keys = ON", "busy_timeout = 30000", "synchronous = FULL"):
-            dbapi_connection.execute(f"PRAGMA {pragma}")
         record.info["file_id"] = _file_id(path)
 
     @event.listens_for(engine, "checkout")

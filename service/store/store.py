@@ -17,15 +17,25 @@ lock the UPDATE takes makes a second, concurrent transition match no row.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import ColumnElement, Connection, Executable, RowMapping, func, select, text, update
+from sqlalchemy import (
+    ColumnElement,
+    Connection,
+    Select,
+    TextClause,
+    bindparam,
+    func,
+    select,
+    text,
+    update,
+)
 
 from service.resources import JobStatus, Kind
 from service.store import leases, migrate
-from service.store.engine import database_url, engine_for, sqlite_path
+from service.store.engine import database_url, engine_for, sqlite_path, sqlite_reader
 from service.store.rows import ACTIVE, JobRow, ResourceRow, dumps, job_from, resource_from
 from service.store.rows import utc_now as _now
 from service.store.schema import jobs, resources, schema_version
@@ -40,6 +50,16 @@ _DEPENDENTS = text(
     " SELECT resources.* FROM resources JOIN dep ON resources.id = dep.id"
     " ORDER BY dep.depth, resources.created_at, resources.id"
 )
+
+
+# Built once: the hot reads (act and healthz read a row each) then skip building the
+# expression, and SQLAlchemy's compiled cache finds them at once.
+_GET = select(resources).where(
+    resources.c.id == bindparam("id"), resources.c.kind == bindparam("kind")
+)
+_GET_JOB = select(jobs).where(jobs.c.id == bindparam("id"))
+_VERSION = select(schema_version.c.version)
+_COUNTS = select(jobs.c.status, func.count().label("n")).group_by(jobs.c.status)
 
 
 class Store:
@@ -75,9 +95,12 @@ class Store:
         return self.url.render_as_string(hide_password=True)
 
     def _read(
-        self, statement: Executable, params: dict[str, Any] | None = None
-    ) -> Sequence[RowMapping]:
+        self, statement: Select[Any] | TextClause, params: dict[str, Any] | None = None
+    ) -> Sequence[Mapping[Any, Any]]:
         """Every row of one query, read to its end (no snapshot or transaction stays open)."""
+        reader = sqlite_reader(self.url)
+        if reader is not None:
+            return reader.read(statement, params or {})
         with engine_for(self.url).connect() as conn:
             return conn.execute(statement, params).mappings().all()
 
@@ -107,7 +130,7 @@ class Store:
 
     def schema_version(self) -> int:
         """The schema version recorded in the database."""
-        return int(self._read(select(schema_version.c.version))[0]["version"])
+        return int(self._read(_VERSION)[0]["version"])
 
     # --- resources -------------------------------------------------------------------------
 
@@ -150,9 +173,7 @@ class Store:
 
     def get(self, kind: Kind, resource_id: str) -> ResourceRow | None:
         """The resource of this kind and id, or None."""
-        rows = self._read(
-            select(resources).where(resources.c.id == resource_id, resources.c.kind == kind)
-        )
+        rows = self._read(_GET, {"id": resource_id, "kind": kind})
         return resource_from(rows[0]) if rows else None
 
     def list_resources(
@@ -205,7 +226,7 @@ class Store:
 
     def get_job(self, job_id: str) -> JobRow | None:
         """The job with this id, or None."""
-        rows = self._read(select(jobs).where(jobs.c.id == job_id))
+        rows = self._read(_GET_JOB, {"id": job_id})
         return job_from(rows[0]) if rows else None
 
     def list_jobs(
@@ -233,8 +254,7 @@ class Store:
     def job_counts(self) -> dict[str, int]:
         """Number of jobs per status (every status present, zero if none)."""
         counts = dict.fromkeys(("queued", "running", "succeeded", "failed", "cancelled"), 0)
-        query = select(jobs.c.status, func.count().label("n")).group_by(jobs.c.status)
-        for row in self._read(query):
+        for row in self._read(_COUNTS):
             counts[row["status"]] = int(row["n"])
         return counts
 

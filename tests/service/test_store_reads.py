@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from service.store import ResourceRow, Store, new_id, utc_now
-from service.store.engine import engine_for
+from service.store.engine import sqlite_reader
 from tests.service.stores import database
 
 __all__ = ["database"]
@@ -46,6 +46,12 @@ def _row(resource_id: str) -> ResourceRow:
         job_id=None,
         request={"k": "v"},
     )
+
+
+def _reader_connection(store: Store) -> sqlite3.Connection:
+    reader = sqlite_reader(store.url)
+    assert reader is not None
+    return reader.connection()
 
 
 def _insert_in_other_process(target: Path | str, resource_id: str) -> None:
@@ -136,12 +142,12 @@ def test_each_thread_reads_on_its_own_connection(any_store: Store) -> None:
         assert list(pool.map(read, range(200))) == [resource_id] * 200
 
 
-def test_a_forked_child_reads_on_a_new_engine_and_the_parent_keeps_reading(
+def test_a_forked_child_reads_on_a_new_connection_and_the_parent_keeps_reading(
     store: Store,
 ) -> None:
     before, after = new_id("dataset"), new_id("dataset")
     store.insert(_row(before))
-    parent_engine = id(engine_for(store.url))
+    parent_connection = id(_reader_connection(store))
     assert store.all_ids() == {before}
     go_r, go_w = os.pipe()
     pid = os.fork()
@@ -149,7 +155,7 @@ def test_a_forked_child_reads_on_a_new_engine_and_the_parent_keeps_reading(
         code = 1
         try:
             os.read(go_r, 1)
-            fresh = id(engine_for(store.url)) != parent_engine
+            fresh = id(_reader_connection(store)) != parent_connection
             code = 0 if fresh and store.all_ids() == {before, after} else 2
         finally:
             os._exit(code)
@@ -159,5 +165,5 @@ def test_a_forked_child_reads_on_a_new_engine_and_the_parent_keeps_reading(
     os.close(go_r)
     os.close(go_w)
     assert os.waitstatus_to_exitcode(status) == 0
-    assert id(engine_for(store.url)) == parent_engine
+    assert id(_reader_connection(store)) == parent_connection
     assert store.all_ids() == {before, after}
