@@ -46,7 +46,7 @@ class WorkerContext:
     """What a worker needs to run any job (plain values; they cross process boundaries).
 
     Attributes:
-        db_path: The SQLite metadata database.
+        db_path: The metadata database: the SQLite file, or a database URL.
         data_dir: The artifact directory.
         chunk_rows: Rows per chunk when reading and fitting logs.
         max_cells: Largest grid (number of cells) a model may have.
@@ -56,7 +56,7 @@ class WorkerContext:
         keep_failed_uploads: Keep the upload of a dataset whose parse failed.
     """
 
-    db_path: Path
+    db_path: Path | str
     data_dir: Path
     chunk_rows: int
     max_cells: int

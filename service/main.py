@@ -1,9 +1,14 @@
 """Build the FastAPI app: ``create_app(settings)``.
 
 Start-up (in :func:`create_app`, so that the app is consistent before it serves anything):
-create the schema, fail every job a previous process left ``queued`` or ``running`` (reason
-"interrupted by a restart"; see :meth:`service.store.Store.recover`), and delete temp files and
-artifact directories without a row. The executor is shut down with the app's lifespan.
+create or upgrade the schema, then fail the jobs that no live process runs any more, and their
+artifacts. On SQLite (one server, behind the data directory's lock) that is every job a previous
+process left ``queued`` or ``running`` (reason "interrupted by a restart"; see
+:meth:`service.store.Store.recover`), and temp files and artifact directories without a row are
+deleted. On PostgreSQL other nodes may be running: only the jobs whose lease ran out are failed
+(and a node restarting under the same ``node_id`` fails its own earlier ones), and the shared
+data directory is left alone. The lease heartbeat (:class:`service.leases.LeaseKeeper`, on
+PostgreSQL) and the executor start and stop with the app's lifespan.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from service.errors import install_handlers, problem
 from service.executor import make_executor
 from service.http_contract import document_json_bodies
 from service.job_context import WorkerContext
+from service.leases import LeaseKeeper, expire_and_discard, new_node_id
 from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
@@ -71,15 +77,25 @@ _SECURED_RESPONSES: dict[int | str, dict[str, object]] = {
 
 def create_app(settings: Settings) -> FastAPI:
     """The SigmaQ app for ``settings``, with its store recovered and its executor ready."""
-    store = Store(settings.db_path)
+    node_id = settings.node_id or new_node_id()
+    store = Store(settings.database, node_id=node_id, lease_seconds=settings.lease_seconds)
     store.initialize()
-    failed = store.recover(INTERRUPTED)
+    if store.is_sqlite:
+        failed = store.recover(INTERRUPTED)
+    else:
+        failed = store.recover(INTERRUPTED, owner_node=node_id)
     if failed:
         logger.warning("marked %d interrupted job(s) as failed: %s", len(failed), failed)
         discard_interrupted(store, settings.data_dir, failed)
-    remove_orphans(settings.data_dir, store.all_ids())
+    keeper: LeaseKeeper | None = None
+    if store.is_sqlite:
+        remove_orphans(settings.data_dir, store.all_ids())
+    else:
+        # A live node's uploads in progress look like orphans: leave the shared dir alone.
+        expire_and_discard(store, settings.data_dir)
+        keeper = LeaseKeeper(store, settings.data_dir, settings.heartbeat_seconds)
     context = WorkerContext(
-        db_path=settings.db_path,
+        db_path=settings.database,
         data_dir=settings.data_dir,
         chunk_rows=settings.chunk_rows,
         max_cells=settings.max_cells,
@@ -91,8 +107,12 @@ def create_app(settings: Settings) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:
+        if keeper is not None:
+            keeper.start()
         yield
         running.state.executor.shutdown()
+        if keeper is not None:
+            keeper.stop()
 
     # Decision: with API keys configured, the OpenAPI document needs a key like every other
     # endpoint but /healthz, and the interactive pages (/docs, /redoc) are off: a browser

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ def serve(
     Raises:
         pydantic.ValidationError: The configuration is invalid, for example binding to a
             non-loopback address without API keys, or an unwritable data directory.
-        service.dirlock.DataDirInUse: Another server holds the data directory.
+        service.dirlock.DataDirInUse: Another server holds the data directory (SQLite).
     """
     overrides: dict[str, Any] = {
         key: value
@@ -33,8 +34,10 @@ def serve(
         if value is not None
     }
     settings = Settings(**overrides)
-    # Before create_app: its restart recovery must never run beside a live server.
-    with hold_data_dir(settings.data_dir):
+    # Before create_app: its restart recovery must never run beside a live server. With
+    # PostgreSQL, nodes share the data directory and leases tell live jobs from dead ones.
+    lock = hold_data_dir(settings.data_dir) if settings.single_node else nullcontext()
+    with lock:
         app = create_app(settings)
         uvicorn.run(
             app,

@@ -43,6 +43,37 @@ class Settings(BaseSettings):
         default=Path("data"),
         description="Directory for the SQLite database and the artifacts (created if missing).",
     )
+    database_url: SecretStr | None = Field(
+        default=None,
+        description=(
+            "The metadata database: unset for the SQLite file in the data directory (one "
+            "server), or postgresql://user:password@host/db for several API nodes sharing "
+            "one database and one data directory."
+        ),
+    )
+    node_id: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=64,
+        description=(
+            "This API node's name in job leases; unset for a random one per start. A node "
+            "restarting under the same name fails its earlier unfinished jobs at once."
+        ),
+    )
+    lease_seconds: float = Field(
+        default=10.0,
+        gt=0,
+        description=(
+            "How long a job's lease lasts unless its node renews it (PostgreSQL only). A "
+            "dead node's jobs are failed by another node at most lease + heartbeat seconds "
+            "after its last heartbeat."
+        ),
+    )
+    heartbeat_seconds: float = Field(
+        default=2.0,
+        gt=0,
+        description="Seconds between a node's lease renewals and its checks for expired leases.",
+    )
     host: str = Field(default="127.0.0.1", description="Address to bind.")
     port: int = Field(
         default=8000, ge=0, le=65535, description="TCP port to bind (0: any free port)."
@@ -153,6 +184,17 @@ class Settings(BaseSettings):
         return path
 
     @model_validator(mode="after")
+    def _heartbeat_within_lease(self) -> Settings:
+        # Two missed heartbeats must not yet expire a lease: a busy node is not a dead one.
+        if self.heartbeat_seconds * 2 >= self.lease_seconds:
+            msg = (
+                f"heartbeat_seconds ({self.heartbeat_seconds!r}) must be less than half of "
+                f"lease_seconds ({self.lease_seconds!r})"
+            )
+            raise ValueError(msg)
+        return self
+
+    @model_validator(mode="after")
     def _keys_or_loopback(self) -> Settings:
         if not self.api_keys and not is_loopback(self.host):
             msg = (
@@ -164,5 +206,18 @@ class Settings(BaseSettings):
 
     @property
     def db_path(self) -> Path:
-        """Path of the SQLite metadata database."""
+        """Path of the SQLite metadata database (used when no database URL is set)."""
         return self.data_dir / "sigmaq.sqlite3"
+
+    @property
+    def database(self) -> Path | str:
+        """What the store opens: the database URL if one is set, else the SQLite file."""
+        if self.database_url is None:
+            return self.db_path
+        return self.database_url.get_secret_value()
+
+    @property
+    def single_node(self) -> bool:
+        """Whether the database is SQLite, which only one server may use at a time."""
+        url = self.database
+        return isinstance(url, Path) or url.startswith("sqlite")

@@ -76,7 +76,10 @@ def sqlite_reader(url: URL) -> SqliteReader | None:
 
 
 def _per_process(url: URL) -> tuple[Engine, SqliteReader | None]:
-    key = (os.getpid(), url.render_as_string(hide_password=False))
+    key = (os.getpid(), _url_key(url))
+    found = _ENGINES.get(key)  # without the lock: a dict read is atomic, and hot
+    if found is not None:
+        return found
     with _LOCK:
         found = _ENGINES.get(key)
         if found is None:
@@ -92,6 +95,11 @@ def _per_process(url: URL) -> tuple[Engine, SqliteReader | None]:
                 found = (engine, SqliteReader(engine, path))
             _ENGINES[key] = found
         return found
+
+
+@functools.lru_cache(maxsize=256)
+def _url_key(url: URL) -> str:
+    return url.render_as_string(hide_password=False)
 
 
 def _postgres_engine(url: URL) -> Engine:
@@ -110,9 +118,14 @@ def _open_sqlite(path: Path, *, pooled: bool = True) -> sqlite3.Connection:
 
 
 @functools.lru_cache(maxsize=64)
-def _compiled(statement: ClauseElement, engine: Engine) -> Compiled:
-    # Statements hash by identity: the module-level ones are compiled once per engine.
-    return statement.compile(dialect=engine.dialect)
+def _compiled(statement: ClauseElement, engine: Engine) -> tuple[str, list[str], dict[str, Any]]:
+    """SQL text, parameter names in order, and default values of ``statement``.
+
+    Statements hash by identity, so the module-level ones are compiled once per engine.
+    """
+    compiled: Compiled = statement.compile(dialect=engine.dialect)
+    names = list(compiled.positiontup or [])  # type: ignore[attr-defined]
+    return str(compiled), names, dict(compiled.params)
 
 
 class SqliteReader:
@@ -149,10 +162,9 @@ class SqliteReader:
 
     def read(self, statement: ClauseElement, params: Mapping[str, Any]) -> list[dict[str, Any]]:
         """Every row of ``statement`` with ``params`` (column name → value)."""
-        compiled = _compiled(statement, self._engine)
-        values = {**compiled.params, **params}
-        names = compiled.positiontup or []  # type: ignore[attr-defined]
-        cursor = self.connection().execute(str(compiled), [values[n] for n in names])
+        sql, names, defaults = _compiled(statement, self._engine)
+        values = {**defaults, **params} if defaults else params
+        cursor = self.connection().execute(sql, [values[n] for n in names])
         columns = [d[0] for d in cursor.description]
         return [dict(zip(columns, row, strict=True)) for row in cursor.fetchall()]
 
