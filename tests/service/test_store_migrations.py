@@ -1,4 +1,4 @@
-"""Schema migrations (Alembic): from an empty database, and from SigmaQ's pre-Alembic schema."""
+"""Schema migrations (Alembic): from empty, from revision 1, from the pre-Alembic SQLite file."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ import threading
 from pathlib import Path
 
 import pytest
+from alembic import command
+from alembic.config import Config
 from sqlalchemy import create_engine, inspect, text
 
-from service.store import SCHEMA_VERSION, Store, utc_now
+from service.store import SCHEMA_VERSION, Store, migrate, utc_now
 from service.store.engine import database_url
 from service.store.migrate import SchemaMismatch
 from tests.service.stores import database
@@ -157,3 +159,27 @@ def test_a_postgres_password_is_not_in_messages() -> None:
     assert not store.is_sqlite
     with pytest.raises(ValueError, match="must be sqlite:// or postgresql://"):
         Store("mysql://x@y/z")
+
+
+def test_a_database_at_revision_1_is_upgraded_with_its_rows(database: Path | str) -> None:
+    engine = create_engine(database_url(database))
+    config = Config()
+    config.set_main_option("script_location", str(Path(migrate.__file__).with_name("migrations")))
+    with engine.begin() as conn:
+        config.attributes["connection"] = conn
+        command.upgrade(config, "0001")
+        conn.execute(
+            text(
+                "INSERT INTO jobs (id, kind, target_id, created_at, status, residual) "
+                "VALUES ('jb_00000000000000bb', 'solve', 'po_00000000000000bb', :now, "
+                "'queued', 0.1)"
+            ),
+            {"now": utc_now()},
+        )
+    engine.dispose()
+    store = Store(database)
+    store.initialize()
+    assert store.schema_version() == 2
+    job = store.get_job("jb_00000000000000bb")
+    assert job is not None
+    assert (job.status, job.residual, job.stage, job.owner_node) == ("queued", 0.1, None, None)
