@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ def serve(
     Raises:
         pydantic.ValidationError: The configuration is invalid, for example binding to a
             non-loopback address without API keys, or an unwritable data directory.
-        service.dirlock.DataDirInUse: Another server holds the data directory.
+        service.dirlock.DataDirInUse: Another server holds the data directory (SQLite).
         service.ports.PortInUse: The port is in use (nothing but the lock file is written).
     """
     overrides: dict[str, Any] = {
@@ -34,8 +35,10 @@ def serve(
         if value is not None
     }
     settings = Settings(**overrides)
-    # Before create_app: its restart recovery must never run beside a live server.
-    with hold_data_dir(settings.data_dir):
+    # Before create_app: its restart recovery must never run beside a live server. With
+    # PostgreSQL, nodes share the data directory and leases tell live jobs from dead ones.
+    lock = hold_data_dir(settings.data_dir) if settings.single_node else nullcontext()
+    with lock:
         check_port_free(settings.host, settings.port)
         # Imported only now: the app pulls in the whole web stack and the numerics (seconds of
         # imports), and a bad configuration, a locked data directory or a busy port should not
