@@ -1,10 +1,13 @@
-"""Candidate policies for SigmaQ's improvement method: Π≤b-SPIBB for a ladder of thresholds.
+"""Candidate policies for SigmaQ's improvement method: Π≤b-SPIBB and Approx-Soft-SPIBB ladders.
 
 Π≤b-SPIBB (Laroche, Trichelair & Tachet des Combes, ICML 2019, section 3.3): a pair seen fewer
 than N∧ times is *bootstrapped* — the new policy may give it at most the behaviour's
 probability π_b(a|s) — and the rest of each cell's probability goes greedily to the best
 actions under the model. Policy iteration within that constrained set converges to its
 optimum on the model. A larger N∧ stays closer to the operators (``N∧ = ∞`` is π_b itself).
+
+Approx-Soft-SPIBB (:mod:`~core.improvement.soft_spibb`) moves away from π_b within an error
+budget ε per cell instead; a smaller ε stays closer (``ε = 0`` is π_b).
 """
 
 from __future__ import annotations
@@ -14,10 +17,14 @@ from numpy.typing import NDArray
 
 from core import Estimate
 from core.improvement._adjoint import policy_q
+from core.improvement.soft_spibb import approx_soft_spibb_step
 
-__all__ = ["constrained_greedy", "spibb_policy"]
+__all__ = ["constrained_greedy", "soft_spibb_policy", "spibb_policy"]
 
 _MAX_ITERATIONS = 200
+_Q_TOL = 1e-9
+"""Relative change of Q at which Soft-SPIBB's policy iteration stops (its steps need not
+reach an exact fixed point: the projection moves real-valued mass)."""
 
 
 def constrained_greedy(
@@ -78,4 +85,40 @@ def spibb_policy(
         if np.array_equal(new, policy):
             break
         policy = new
+    return policy
+
+
+def soft_spibb_policy(
+    estimate: Estimate,
+    behaviour: NDArray[np.float64],
+    errors: NDArray[np.float64],
+    epsilon: float,
+    *,
+    gamma: float,
+) -> NDArray[np.float64]:
+    """Approx-Soft-SPIBB (:mod:`~core.improvement.soft_spibb`) by policy iteration on the model.
+
+    The same projection as the reference method, on SigmaQ's model instead of the
+    maximum-likelihood one; with ``alpha = 0`` and every pair tried the two models coincide,
+    and so do the policies (tested).
+
+    Args:
+        estimate: The fitted model.
+        behaviour: Shape ``(S, A)``; π_b.
+        errors: Shape ``(S, A)``; the pair errors ``e(s, a)`` (:func:`pair_errors`).
+        epsilon: The error budget ε ≥ 0 per cell.
+        gamma: Discount in (0, 1).
+
+    Returns:
+        Shape ``(S, A)``; the policy-iteration fixed point (or the last iterate after
+        ``_MAX_ITERATIONS`` evaluations).
+    """
+    policy = np.array(behaviour, dtype=np.float64)
+    q_old = np.full(policy.shape, np.inf)
+    for _ in range(_MAX_ITERATIONS):
+        q = policy_q(estimate, policy, gamma=gamma)
+        if np.max(np.abs(q - q_old)) <= _Q_TOL * max(1.0, float(np.max(np.abs(q)))):
+            break
+        policy = approx_soft_spibb_step(q, policy, behaviour, errors, epsilon)
+        q_old = q
     return policy

@@ -4,8 +4,11 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
 
 1. **Model.** :func:`~core.improvement._model.fit_observed`: a Dirichlet prior on the observed
    successors only, rewards per (s, a, s'), untried pairs a pessimistic equivariant self-loop.
-2. **Candidates.** Π≤b-SPIBB policies (:mod:`~core.improvement._candidates`) for a ladder of
-   thresholds N∧: pairs seen fewer than N∧ times keep at most the operators' probability.
+2. **Candidates** (:mod:`~core.improvement._family`). Π≤b-SPIBB policies for a ladder of
+   thresholds N∧ (pairs seen fewer than N∧ times keep at most the operators' probability),
+   the same built on the allowance's pessimistic model (they give up a thin pair where its
+   gain does not survive step 3's allowance), and optionally Approx-Soft-SPIBB for a ladder of
+   budgets ε (off by default: measured, it never had the best bound on Wet Chicken).
 3. **Score.** Each candidate's improvement ``ΔV = V^π(d0) − V^πb(d0)`` is scored by its
    lower confidence bound ``E[ΔV] − ξ_K σ(ΔV)``, with the first-order σ of one adjoint solve
    (:mod:`~core.improvement._adjoint`) including the error of the estimated behaviour policy.
@@ -28,24 +31,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import norm
 
-from core import Estimate
 from core.improvement._adjoint import improvement_moments, policy_values
-from core.improvement._allowance import unseen_allowance
+from core.improvement._allowance import unseen_allowance, unseen_mass
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
-from core.improvement._candidates import spibb_policy
+from core.improvement._family import Pessimism, candidate_family
 from core.improvement._model import fallback_reward, fit_observed
 from core.improvement._optimism import optimism
 
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_BOOTSTRAP",
+    "DEFAULT_EPSILONS",
     "DEFAULT_PESSIMISM",
+    "DEFAULT_PESSIMISTIC_THRESHOLDS",
     "DEFAULT_THRESHOLDS",
     "Candidate",
     "GuaranteedImprovement",
@@ -55,6 +58,14 @@ __all__ = [
 
 DEFAULT_THRESHOLDS: tuple[int, ...] = (1, 2, 3, 5, 10, 20, 50, 100, 200)
 """The N∧ ladder of the candidate family (counts of a pair below which π ≤ π_b there)."""
+
+DEFAULT_EPSILONS: tuple[float, ...] = ()
+"""The ε ladder of the Approx-Soft-SPIBB candidates (error budget per cell); none by default
+(measured, docs/decisions.md: they only raised ξ_K)."""
+
+DEFAULT_PESSIMISTIC_THRESHOLDS: tuple[int, ...] = (1, 2, 3, 5, 10)
+"""The N∧ ladder of the Π≤b-SPIBB candidates built on the pessimistic model
+(:mod:`~core.improvement._pessimistic`); 0 constrains no pair."""
 
 DEFAULT_ALPHA = 0.5
 """Prior concentration per observed successor (measured: docs/decisions.md)."""
@@ -74,7 +85,7 @@ class Candidate:
     """One candidate's score.
 
     Attributes:
-        threshold: Its N∧.
+        threshold: Its N∧ (a Π≤b-SPIBB candidate), 0 for an Approx-Soft-SPIBB one.
         expected: E[ΔV] on the scoring model, less the unseen-successor allowance.
         allowance: That allowance (what thin data may still hide; ≥ 0).
         optimism: The bootstrap's optimizer's-curse correction, also subtracted (≥ 0).
@@ -88,6 +99,11 @@ class Candidate:
     optimism: float
     sigma: float
     guaranteed: float
+    epsilon: float | None = None
+    """The error budget ε of an Approx-Soft-SPIBB candidate (None otherwise)."""
+    family: str = "pi-leq-b-spibb"
+    """``"pi-leq-b-spibb"``, ``"pessimistic-spibb"`` (built on the allowance's pessimistic
+    model) or ``"approx-soft-spibb"``."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +120,8 @@ class GuaranteedImprovement:
         verdict: ``"deploy"``, ``"not-better"`` or ``"collect-more-data"``.
         xi: The requested ξ.
         xi_corrected: ξ_K, the ξ the bound uses after the selection correction.
-        threshold: N∧ of the recommendation (None when today's operation is kept).
+        threshold: N∧ of the recommendation, 0 for an Approx-Soft-SPIBB one (None when
+            today's operation is kept).
         deferred: Shape ``(S,)``; cells where the policy defers to the operators.
         visits: Shape ``(S, A)``; logged transitions per pair (whole log).
         best: The best candidate's score, whether or not it was deployed (None if no
@@ -170,16 +187,6 @@ def _split(batch: Batch, holdout: float) -> tuple[NDArray[np.bool_], NDArray[np.
     return ~score, score
 
 
-def _build(
-    model: Estimate,
-    *,
-    behaviour: NDArray[np.float64],
-    bootstrapped: NDArray[np.bool_],
-    gamma: float,
-) -> NDArray[np.float64]:
-    return spibb_policy(model, behaviour, bootstrapped, gamma=gamma)
-
-
 def _deferred_cells(
     policy: NDArray[np.float64], behaviour: NDArray[np.float64]
 ) -> NDArray[np.bool_]:
@@ -199,6 +206,8 @@ def guaranteed_improvements(
     holdout: float = 0.0,
     pessimism: float = DEFAULT_PESSIMISM,
     bootstrap: int = DEFAULT_BOOTSTRAP,
+    epsilons: tuple[float, ...] = DEFAULT_EPSILONS,
+    pessimistic_thresholds: tuple[int, ...] = DEFAULT_PESSIMISTIC_THRESHOLDS,
 ) -> list[GuaranteedImprovement]:
     """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
 
@@ -216,7 +225,7 @@ def guaranteed_improvements(
         start: Shape ``(S,)``; the start distribution d0 (default: the cells where the log's
             episodes start, by frequency).
         alpha: The prior's concentration per observed successor (:func:`fit_observed`).
-        thresholds: The N∧ ladder of the candidates.
+        thresholds: The N∧ ladder of the Π≤b-SPIBB candidates.
         holdout: Fraction of the log held out for scoring, in [0, 0.5]; 0 scores on the
             whole log (the default: the allowance below keeps it calibrated, and holding
             out halves the data behind the policy; measured in docs/decisions.md).
@@ -224,6 +233,9 @@ def guaranteed_improvements(
             ≥ 0.
         bootstrap: Number of redrawn logs measuring each candidate's optimizer's curse
             (:func:`~core.improvement._optimism.optimism`; 0: none; unused with a hold-out).
+        epsilons: The ε ladder of the Approx-Soft-SPIBB candidates (empty: none).
+        pessimistic_thresholds: The N∧ ladder of the candidates built on the pessimistic
+            model (empty: none).
 
     Returns:
         One :class:`GuaranteedImprovement` per ξ.
@@ -254,12 +266,31 @@ def guaranteed_improvements(
         score_counts.rows()[once], minlength=batch.n_states * batch.n_actions
     ).astype(np.float64)
     old = policy_values(model_score, pi_score, gamma=gamma, start=d0)
+    build_counts = build_batch.counts()
+    build_once = build_counts.count == 1
+    build_singletons = np.bincount(
+        build_counts.rows()[build_once], minlength=batch.n_states * batch.n_actions
+    ).astype(np.float64)
+    base = policy_values(model_build, pi_build, gamma=gamma, start=d0)
+    acted = n_build.sum(axis=1) > 0
+    pessimistic = Pessimism(
+        unseen_mass(model_build.visits, build_singletons, pessimism),
+        fallback_reward(build_counts, gamma) + gamma * float(base.v[acted].min()),
+    )
 
     scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]]
     scored = []
     seen: list[NDArray[np.float64]] = []
-    for threshold in sorted({int(t) for t in thresholds}):
-        policy = spibb_policy(model_build, pi_build, n_build < threshold, gamma=gamma)
+    for family, threshold, epsilon, construct in candidate_family(
+        thresholds,
+        epsilons,
+        pessimistic_thresholds,
+        pi_build,
+        n_build,
+        pessimistic,
+        gamma=gamma,
+    ):
+        policy = construct(model_build)
         deferred = _deferred_cells(policy, pi_build)
         if deferred.all() or any(np.array_equal(policy, p) for p in seen):
             continue
@@ -282,12 +313,11 @@ def guaranteed_improvements(
         sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
         curse = 0.0
         if holdout == 0 and bootstrap > 0:
-            boot = n_build < threshold
             curse = max(
                 optimism(
                     score_counts,
                     model_score,
-                    partial(_build, behaviour=pi_build, bootstrapped=boot, gamma=gamma),
+                    construct,
                     pi_score,
                     alpha=alpha,
                     gamma=gamma,
@@ -297,7 +327,7 @@ def guaranteed_improvements(
                 0.0,
             )
         expected = mom.expected - allowance - curse
-        cand = Candidate(threshold, expected, allowance, curse, sigma, math.nan)
+        cand = Candidate(threshold, expected, allowance, curse, sigma, math.nan, epsilon, family)
         scored.append((cand, policy, deferred, pair_var))
 
     # In deferred cells the operators act: their given policy, else the log's estimate of it.
@@ -318,6 +348,7 @@ def guaranteed_improvement(
     holdout: float = 0.0,
     pessimism: float = DEFAULT_PESSIMISM,
     bootstrap: int = DEFAULT_BOOTSTRAP,
+    epsilons: tuple[float, ...] = DEFAULT_EPSILONS,
 ) -> Improvement:
     """SigmaQ's method with the signature of the reference methods (one ξ).
 
@@ -334,6 +365,7 @@ def guaranteed_improvement(
         holdout=holdout,
         pessimism=pessimism,
         bootstrap=bootstrap,
+        epsilons=epsilons,
     )[0].to_improvement()
 
 
@@ -373,8 +405,11 @@ def _decide(
     )
     if not ranked:
         return keep
-    # Best bound first; among equal bounds the larger N∧ (closer to the operators).
-    best, policy, deferred, pair = max(ranked, key=lambda r: (r[0].guaranteed, r[0].threshold))
+    # Best bound first; among equal bounds the one closer to the operators (larger N∧, then
+    # smaller ε).
+    best, policy, deferred, pair = max(
+        ranked, key=lambda r: (r[0].guaranteed, r[0].threshold, -(r[0].epsilon or 0.0))
+    )
     if best.guaranteed > 0:
         return GuaranteedImprovement(
             policy=np.where(deferred[:, None], behaviour, policy),
