@@ -5,39 +5,53 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from core import Estimate
+from core import Estimate, TransitionCounts
 from core.improvement._adjoint import ImprovementMoments
 
-__all__ = ["unseen_allowance", "unseen_mass"]
+__all__ = ["successor_tallies", "unseen_allowance", "unseen_mass"]
 
-_GOOD_TURING_MAX_VISITS = 2
-"""Pairs seen at most this often get the Good–Turing unseen mass (measured: docs/decisions.md)."""
+_CONFIDENCE = 1.0
+"""Standard errors taken off the Good–Turing estimate before it may replace β/(N + β)."""
+
+
+def successor_tallies(counts: TransitionCounts) -> NDArray[np.float64]:
+    """Per pair, the successors seen exactly once and exactly twice: shape ``(P, 2)``."""
+    rows = counts.rows()
+    out = np.zeros((counts.n_pairs, 2))
+    for k in (1, 2):
+        out[:, k - 1] = np.bincount(rows[counts.count == k], minlength=counts.n_pairs)
+    return out
 
 
 def unseen_mass(
-    visits: NDArray[np.float64], singletons: NDArray[np.float64] | None, pessimism: float
+    visits: NDArray[np.float64], tallies: NDArray[np.float64] | None, pessimism: float
 ) -> NDArray[np.float64]:
-    """The successor mass a pair may still hide: β/(N + β), Good–Turing where N ≤ 2.
+    """The successor mass a pair may still hide, per pair.
 
-    A pair seen N ≤ 2 times says little about its successors: there the Good–Turing estimate
-    ``(n₁ + β)/(N + β)`` (``n₁`` successors seen exactly once) is used where it is larger.
-    Beyond, singletons are mostly the tail of a spread distribution that the Dirichlet
-    already covers, and Good–Turing there cost Wet Chicken (docs/decisions.md).
+    ``β/(N + β)``, or where larger the Good–Turing estimate ``n₁/N`` less one standard
+    error, ``√(n₁(1 − n₁/N) + 2 n₂)/N`` (Esty 1983; ``n₁``, ``n₂`` successors seen once,
+    twice). Where N ≤ 2 the error is 0 and the rule is plain Good–Turing; where a pair's
+    singletons are the tail of a spread, well-sampled distribution (many doubletons) the
+    error swallows the estimate and β/(N + β) stays. One rule for every pair, no cut-off.
 
     Args:
         visits: Shape ``(P,)``; N per pair.
-        singletons: Shape ``(P,)``; n₁ per pair, or None for β/(N + β) alone.
+        tallies: Shape ``(P, 2)``; ``(n₁, n₂)`` per pair (:func:`successor_tallies`), or
+            None for β/(N + β) alone.
         pessimism: β ≥ 0.
 
     Returns:
         Shape ``(P,)``; in [0, 1], 0 for untried pairs (they have their own fallback).
     """
     n = np.asarray(visits, dtype=np.float64)
-    denominator = np.maximum(n + pessimism, 1e-300)
-    out: NDArray[np.float64] = np.where(n > 0, pessimism / denominator, 0.0)
-    if singletons is not None:
-        thin = (n > 0) & (n <= _GOOD_TURING_MAX_VISITS)
-        out = np.where(thin, np.maximum(out, (singletons + pessimism) / denominator), out)
+    tried = n > 0
+    safe = np.where(tried, n, 1.0)
+    out: NDArray[np.float64] = np.where(tried, pessimism / np.maximum(n + pessimism, 1e-300), 0.0)
+    if tallies is not None:
+        n1, n2 = tallies[:, 0], tallies[:, 1]
+        error = np.sqrt(np.maximum(n1 * (1.0 - n1 / safe) + 2.0 * n2, 0.0)) / safe
+        good_turing = np.where(tried, n1 / safe - _CONFIDENCE * error, 0.0)
+        out = np.clip(np.maximum(out, good_turing), 0.0, 1.0)
     return out
 
 
@@ -47,7 +61,7 @@ def unseen_allowance(
     pessimism: float,
     gamma: float,
     r_min: float,
-    singletons: NDArray[np.float64] | None = None,
+    tallies: NDArray[np.float64] | None = None,
 ) -> tuple[float, NDArray[np.float64]]:
     """First-order loss if the new policy's *extra* visits met unseen successors at their worst.
 
@@ -69,7 +83,7 @@ def unseen_allowance(
     floor = float(new.v[acted].min()) if acted.any() else float(new.v.min())
     worst = r_min + gamma * floor
     n = estimate.visits
-    unseen = unseen_mass(n, singletons, pessimism)
+    unseen = unseen_mass(n, tallies, pessimism)
     gap = np.maximum(new.q - worst, 0.0)
     extra = np.maximum(new.weight - mom.old.weight, 0.0)
     # The unseen mass is itself uncertain, Beta(β, N): variance m (1 − m)/(N + β + 1). A pair

@@ -13,10 +13,10 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
    lower confidence bound ``E[ΔV] − ξ_K σ(ΔV)``, with the first-order σ of one adjoint solve
    (:mod:`~core.improvement._adjoint`) including the error of the estimated behaviour policy.
    E[ΔV] is the model's less an *unseen-successor allowance* (:mod:`~core.improvement._allowance`):
-   a pair seen N times may hide successors of mass ~ β/(N + β) (Good–Turing's where N ≤ 2),
-   charged at their worst on the occupancy the new policy adds; that mass's own uncertainty
-   enters σ. This is what keeps the bound honest after the choice (the optimizer's curse
-   feeds on thin pairs).
+   a pair seen N times may hide successors of mass ~ β/(N + β) (Good–Turing's less one
+   standard error where that is larger), charged at their worst on the occupancy the new
+   policy adds; that mass's own uncertainty enters σ. This is what keeps the bound honest
+   after the choice (the optimizer's curse feeds on thin pairs).
    ``ξ_K = Φ⁻¹(1 − (1 − Φ(ξ))/K)`` is the union-bound correction for choosing among K
    candidates. With ``holdout > 0`` the candidates are built on one part of the log and scored
    on the rest (time blocks or whole episodes); measured honest but weaker, hence off by
@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from scipy.stats import norm
 
 from core.improvement._adjoint import improvement_moments, policy_values
-from core.improvement._allowance import unseen_allowance, unseen_mass
+from core.improvement._allowance import successor_tallies, unseen_allowance, unseen_mass
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._family import Pessimism, candidate_family
 from core.improvement._model import fallback_reward, fit_observed
@@ -261,20 +261,13 @@ def guaranteed_improvements(
         fit_observed(score_counts, alpha=alpha, gamma=gamma) if holdout > 0 else model_build
     )
     n_build = model_build.visits.reshape(batch.n_states, batch.n_actions)
-    once = score_counts.count == 1
-    singletons = np.bincount(
-        score_counts.rows()[once], minlength=batch.n_states * batch.n_actions
-    ).astype(np.float64)
+    tallies = successor_tallies(score_counts)
     old = policy_values(model_score, pi_score, gamma=gamma, start=d0)
     build_counts = build_batch.counts()
-    build_once = build_counts.count == 1
-    build_singletons = np.bincount(
-        build_counts.rows()[build_once], minlength=batch.n_states * batch.n_actions
-    ).astype(np.float64)
     base = policy_values(model_build, pi_build, gamma=gamma, start=d0)
     acted = n_build.sum(axis=1) > 0
     pessimistic = Pessimism(
-        unseen_mass(model_build.visits, build_singletons, pessimism),
+        unseen_mass(model_build.visits, successor_tallies(build_counts), pessimism),
         fallback_reward(build_counts, gamma) + gamma * float(base.v[acted].min()),
     )
 
@@ -306,9 +299,7 @@ def guaranteed_improvements(
             deferred=deferred,
             old=old,
         )
-        allowance, unseen_var = unseen_allowance(
-            model_score, mom, pessimism, gamma, r_min, singletons
-        )
+        allowance, unseen_var = unseen_allowance(model_score, mom, pessimism, gamma, r_min, tallies)
         pair_var = mom.pair_variance + unseen_var
         sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
         curse = 0.0
