@@ -8,7 +8,9 @@
   the SPIBB maze :class:`SpibbGridworld` with :func:`spibb_gridworld_behaviour`, and
   :class:`Garnet` random MDPs; episodic ones derive from :class:`EpisodicTabularSimulator`.
   :func:`sample_batch` logs a policy as a :class:`~core.improvement.Batch`;
-  :func:`exact_value` and :func:`optimal_policy` solve the true model directly.
+  :func:`exact_value` and :func:`optimal_policy` solve the true model directly;
+  :func:`transition_log`, :func:`transition_log_spec` and :func:`deployed_policy` run a
+  benchmark through the pipeline as a plant's CSV and map the report back.
 
 All implement :class:`Simulator`: sampling with an injected :class:`numpy.random.Generator`
 and the exact dense model for exact evaluation.
@@ -22,6 +24,7 @@ from core.simulators.garnet import Garnet
 from core.simulators.riverswim import RiverSwim
 from core.simulators.rollout import sample_batch
 from core.simulators.spibb_gridworld import SpibbGridworld, spibb_gridworld_behaviour
+from core.simulators.transition_log import deployed_policy, transition_log, transition_log_spec
 from core.simulators.trap import Trap
 from core.simulators.two_state import TwoStateMDP, table1_transitions
 from core.simulators.wet_chicken import WetChicken, wet_chicken_behaviour
@@ -36,10 +39,13 @@ __all__ = [
     "Trap",
     "TwoStateMDP",
     "WetChicken",
+    "deployed_policy",
     "exact_value",
     "optimal_policy",
     "sample_batch",
     "spibb_gridworld_behaviour",
     "table1_transitions",
+    "transition_log",
+    "transition_log_spec",
     "wet_chicken_behaviour",
 ]
