@@ -199,6 +199,10 @@ def _improvement(model: FittedModel, outcome: Outcome, method: str) -> Improveme
         CollectMore(cell=s, index=list(model.grid.cell_index(s)), action=a, share=_f(share))
         for s, a, share in c.collect_more
     ]
+    # The figures describe what is recommended. A claim the held-out data contradict is
+    # rejected and every cell handed back to the operators: ΔV = 0 exactly, and the rejected
+    # claim's figures stay only in the reason, named as such.
+    rejected = status == "contradicted" and bool(c.deferred.all())
     return ImprovementInfo(
         method=method,
         verdict=word,
@@ -206,10 +210,10 @@ def _improvement(model: FittedModel, outcome: Outcome, method: str) -> Improveme
         xi=c.xi,
         xi_corrected=_f(c.xi_corrected),
         corrected=c.corrected,
-        expected=_f(c.expected),
-        sigma=_f(c.sigma),
-        probability=_f(c.probability),
-        guaranteed=_f(c.guaranteed),
+        expected=0.0 if rejected else _f(c.expected),
+        sigma=0.0 if rejected else _f(c.sigma),
+        probability=0.0 if rejected else _f(c.probability),
+        guaranteed=0.0 if rejected else _f(c.guaranteed),
         validated=status,
         validation=text,
         deferred_cells=int(c.deferred.sum()),

@@ -190,7 +190,13 @@ class ImprovementInfo(_Model):
             "(SigmaQ's method); reference methods and certain-optimal policies are not."
         )
     )
-    expected: float = Field(description="E[ΔV] (reward units, discounted, from the start).")
+    expected: float = Field(
+        description=(
+            "E[ΔV] (reward units, discounted, from the start) of the recommended policy; this "
+            "and the next three are 0 when a contradicted claim was rejected and today's "
+            "operation kept (the rejected claim's figures are in verdict_reason)."
+        )
+    )
     sigma: float = Field(description="σ(ΔV), first order, operators' estimation error included.")
     probability: float = Field(description="P(ΔV > 0) = Φ(E/σ) under the normal reading.")
     guaranteed: float = Field(description="The lower bound E[ΔV] − xi_corrected·σ(ΔV).")

@@ -68,8 +68,9 @@ def verdict(outcome: Outcome) -> tuple[Verdict, str, Status, str]:
         if status == "contradicted":
             return (
                 "not-better",
-                f"The model guarantees a gain ({claim}; {bound}), but the held-out data "
-                "contradict it: keep today's operation and check the grid and the log.",
+                f"The model claimed a gain ({claim}; {bound}), but the held-out data "
+                "contradict it: the claim is rejected and today's operation kept (ΔV = 0); "
+                "check the grid and the log.",
                 status,
                 text,
             )

@@ -193,6 +193,12 @@ def test_a_contradicted_claim_hands_every_cell_back_to_the_operators(monkeypatch
     assert sol.improvement.validated == "contradicted"
     assert all(c.deferred for c in sol.cells)
     assert sol.improvement.deferred_cells == N_STATES
+    # The block states what is served (ΔV = 0), not the rejected claim, whose figures the
+    # reason names as rejected.
+    info = sol.improvement
+    assert (info.expected, info.sigma, info.probability, info.guaranteed) == (0.0, 0.0, 0.0, 0.0)
+    assert "claimed a gain (E[ΔV] = +" in info.verdict_reason
+    assert "the claim is rejected" in info.verdict_reason
     # What is served is the operators' distribution of the log (0.7 / 0.3 in visited cells).
     visited = [c for c in sol.cells if c.visits > 0]
     assert visited
