@@ -40,6 +40,7 @@ from core.spec import (
     StatesStart,
     UniformStart,
 )
+from core.sweep import SweepMap, solve_xi
 
 __all__ = ["FittedModel", "PolicyLookup", "act", "fit_model", "run", "solve_model"]
 
@@ -57,6 +58,7 @@ class _Progress:
     report: SolveProgress | None
     tasks: int
     done: int = 0
+    last: tuple[int, float] = (0, 0.0)
 
     def callback(self) -> Callable[[int, float], None] | None:
         if self.report is None:
@@ -70,12 +72,22 @@ class _Progress:
 
     def finish(self, iteration: int, residual: float) -> None:
         self.done += 1
+        self.last = (iteration, residual)
         if self.report is not None:
             self.report(self.done / self.tasks, iteration, residual)
 
+    def tick(self) -> None:
+        """Report again while waiting for remote tasks (how a cancellation is noticed)."""
+        if self.report is not None:
+            self.report(self.done / self.tasks, *self.last)
+
 
 def solve_model(
-    model: FittedModel, solve: SolveSpec, *, progress: SolveProgress | None = None
+    model: FittedModel,
+    solve: SolveSpec,
+    *,
+    progress: SolveProgress | None = None,
+    sweep: SweepMap | None = None,
 ) -> Report:
     """Solve the fitted model for every ξ of the solve spec and build the report.
 
@@ -92,6 +104,9 @@ def solve_model(
         solve: The solve spec (ξ or a list of ξ).
         progress: Called as ``progress(fraction, iteration, residual)`` during the solves;
             if it raises, the solve stops with that exception (how the service cancels).
+        sweep: Runs the certain-optimal solves of the ξ values (and of ξ = 0) as separate
+            tasks (:mod:`core.sweep`; same results); None solves them here, one by one. Its
+            progress then moves per finished solve, not per iteration.
 
     Returns:
         The report.
@@ -108,23 +123,24 @@ def solve_model(
     track = _Progress(progress, len(xis) + (0 not in xis) + 2)
 
     def run_one(xi: float) -> SolveResult:
-        result = solvers.solve(
-            estimate,
-            xi=xi,
-            gamma=solve.gamma,
-            method=solve.method,
-            policy=solve.policy,
-            tol=solve.tolerance,
-            max_iter=solve.max_iterations,
-            start=start,
-            report_evaluation=solve.evaluation,
-            callback=track.callback(),
-        )
+        cb = track.callback()
+        result = solve_xi(xi, estimate=estimate, solve=solve, start=start, callback=cb)
         track.finish(result.nit, float(result.residuals[-1]) if result.nit else 0.0)
         return result
 
-    results = [run_one(x) for x in xis]
-    zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
+    if sweep is None:
+        results = [run_one(x) for x in xis]
+        zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
+    else:
+        wanted = list(xis) if 0 in xis else [*xis, 0.0]
+
+        def done(_: int, r: SolveResult) -> None:
+            track.finish(r.nit, float(r.residuals[-1]) if r.nit else 0.0)
+
+        shared = {"estimate": estimate, "solve": solve, "start": start}
+        solved = sweep(solve_xi, wanted, shared, done, track.tick)
+        results = solved[: len(xis)]
+        zero = results[xis.index(0)] if 0 in xis else solved[-1]
     behaviour = solvers.evaluate(
         estimate,
         model.coverage.behaviour,
@@ -208,6 +224,7 @@ def run(
     holdout: float = 0.0,
     seed: int = 0,
     max_cells: int = DEFAULT_MAX_CELLS,
+    sweep: SweepMap | None = None,
 ) -> Report:
     """Read a log file, fit the model and solve it (what ``sigmaq solve`` does).
 
@@ -220,6 +237,7 @@ def run(
         holdout: See :func:`fit_model`.
         seed: See :func:`fit_model`.
         max_cells: See :func:`fit_model`.
+        sweep: See :func:`solve_model`.
 
     Returns:
         The report.
@@ -239,7 +257,7 @@ def run(
         seed=seed,
         max_cells=max_cells,
     )
-    return solve_model(model, spec.solve, progress=solve_progress)
+    return solve_model(model, spec.solve, progress=solve_progress, sweep=sweep)
 
 
 def _start(
