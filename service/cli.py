@@ -12,13 +12,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import pydantic
 
 from core.errors import CoreError
+
+if TYPE_CHECKING:
+    from core.sweep import SweepMap
 
 __all__ = ["main"]
 
@@ -26,6 +30,9 @@ EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_DATA_DIR_IN_USE = 4
+
+_CONNECT_SECONDS = 10
+"""How long ``solve --scheduler`` tries to reach the scheduler."""
 
 _PROGRESS_AFTER = 2.0
 """Seconds before progress lines start (short runs stay quiet) and between two lines."""
@@ -92,6 +99,11 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--seed", type=int, default=0, help="seed of the hold-out (default 0)")
     solve.add_argument("--max-cells", type=int, help="cap on the number of grid cells")
     solve.add_argument("--quiet", action="store_true", help="no progress or summary on stderr")
+    solve.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="solve the ξ values on the Dask cluster of this scheduler (needs the dask extra)",
+    )
 
     report = sub.add_parser("report", help="render a report JSON as the HTML review page")
     report.add_argument("report", type=Path, metavar="REPORT", help="a report JSON file")
@@ -122,7 +134,15 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     kwargs: dict[str, Any] = {"holdout": args.holdout, "seed": args.seed}
     if args.max_cells is not None:
         kwargs["max_cells"] = args.max_cells
-    report = run(args.log, spec, fit_progress=progress.fit, solve_progress=progress.solve, **kwargs)
+    with _sweep(args.scheduler) as sweep:
+        report = run(
+            args.log,
+            spec,
+            fit_progress=progress.fit,
+            solve_progress=progress.solve,
+            sweep=sweep,
+            **kwargs,
+        )
     text = report.model_dump_json(indent=2) + "\n"
     if args.out is None:
         out.write(text)
@@ -148,6 +168,30 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         n_warn = len(report.warnings) + sum(len(s.warnings) for s in report.solutions)
         print(f"sigmaq: model check {verdict}; {n_warn} warning(s) in the report", file=err)
     return EXIT_OK
+
+
+@contextmanager
+def _sweep(address: str | None) -> Iterator[SweepMap | None]:
+    """The Dask sweep of the scheduler at ``address`` while the block runs (None: local)."""
+    if address is None:
+        yield None
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        msg = "--scheduler needs Dask: pip install 'sigmaq[dask]'"
+        raise CoreError(msg) from None
+    from service.dask_sweep import DaskSweep
+
+    try:
+        client = Client(address, timeout=_CONNECT_SECONDS)
+    except (OSError, TimeoutError) as error:
+        msg = f"cannot reach the Dask scheduler {address!r}: {error}"
+        raise CoreError(msg) from None
+    try:
+        yield DaskSweep(client)
+    finally:
+        client.close()
 
 
 def _write(path: Path, text: str) -> None:

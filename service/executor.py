@@ -130,7 +130,18 @@ class PoolJobExecutor:
 
 
 def make_executor(
-    context: WorkerContext, kind: Literal["process", "thread"], workers: int
+    context: WorkerContext,
+    kind: Literal["process", "thread", "dask"],
+    workers: int,
+    scheduler: str | None = None,
 ) -> JobExecutor:
-    """The configured executor (``process`` by default, ``thread`` for tests)."""
+    """The configured executor (``process`` by default, ``thread`` for tests, ``dask``)."""
+    if kind == "dask":
+        # Imported only here: the default install has no Dask.
+        from service.dask_executor import DaskJobExecutor
+
+        if scheduler is None:
+            msg = "the dask executor needs a scheduler address"
+            raise ValueError(msg)
+        return DaskJobExecutor(context, scheduler)
     return PoolJobExecutor(context, kind, workers)

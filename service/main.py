@@ -87,7 +87,7 @@ def create_app(settings: Settings) -> FastAPI:
         ingest_seconds=settings.ingest_seconds,
         keep_failed_uploads=settings.keep_failed_uploads,
     )
-    executor = make_executor(context, settings.executor, settings.workers)
+    executor = make_executor(context, settings.executor, settings.workers, settings.dask_scheduler)
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:

@@ -84,11 +84,19 @@ class Settings(BaseSettings):
             "request's CPU time, and /metrics already counts requests and latencies."
         ),
     )
-    executor: Literal["process", "thread"] = Field(
+    executor: Literal["process", "thread", "dask"] = Field(
         default="process",
         description=(
-            "Where jobs run: 'process' (a process pool; the default) or 'thread' (in the "
-            "server process; for tests and tiny deployments)."
+            "Where jobs run: 'process' (a process pool; the default), 'thread' (in the "
+            "server process; for tests and tiny deployments) or 'dask' (on the Dask cluster "
+            "of SIGMAQ_DASK_SCHEDULER; needs the 'dask' extra)."
+        ),
+    )
+    dask_scheduler: str | None = Field(
+        default=None,
+        description=(
+            "Address of the Dask scheduler (tcp://host:8786) when SIGMAQ_EXECUTOR=dask; its "
+            "workers must see the data directory at the same path."
         ),
     )
     inline_bytes: int = Field(
@@ -159,6 +167,13 @@ class Settings(BaseSettings):
                 f"refusing to bind to {self.host!r} without API keys: set SIGMAQ_API_KEYS "
                 "(comma-separated) or bind to 127.0.0.1"
             )
+            raise ValueError(msg)
+        return self
+
+    @model_validator(mode="after")
+    def _dask_needs_scheduler(self) -> Settings:
+        if self.executor == "dask" and not self.dask_scheduler:
+            msg = "SIGMAQ_EXECUTOR=dask needs the scheduler's address in SIGMAQ_DASK_SCHEDULER"
             raise ValueError(msg)
         return self
 

@@ -29,6 +29,7 @@ from core.report.assemble import coverage_warnings
 from core.spec import LogSpec
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
+from service.dask_sweep import worker_sweep
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import Conflict, NotFound
 from service.ingest_limits import ingest_limits
@@ -213,7 +214,8 @@ def solve_policy(
         A small summary for the row: ξ values, whether every solve converged.
     """
     model = load_model(context.data_dir, request.model_id)
-    report = solve_model(model, request.solve, progress=progress)
+    # On a Dask worker the sweep's solves fan out over the cluster (service/dask_sweep.py).
+    report = solve_model(model, request.solve, progress=progress, sweep=worker_sweep())
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_json(directory / REPORT, report.model_dump(mode="json"))
