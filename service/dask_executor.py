@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from typing import Any
 
 from service.dask_worker import run_dask_job, worker_died
@@ -85,14 +86,15 @@ class DaskJobExecutor:
         running after the wait goes on without this node, and the job's row stays as its
         worker leaves it.
         """
-        from distributed import wait
-
         with self._lock:
             pending = dict(self._futures)
         for job_id in pending:
             self.cancel(job_id)
-        try:
-            wait(list(pending.values()), timeout=_SHUTDOWN_SECONDS)
-        except TimeoutError:
-            logger.warning("Dask jobs still running at shutdown: %s", sorted(pending))
+        deadline = time.monotonic() + _SHUTDOWN_SECONDS
+        # Polls Future.done: distributed.wait needs a default client, and this one is not.
+        while any(not f.done() for f in pending.values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        running = sorted(j for j, f in pending.items() if not f.done())
+        if running:
+            logger.warning("Dask jobs still running at shutdown: %s", running)
         self._client.close()

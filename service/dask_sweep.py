@@ -10,6 +10,7 @@ Dask itself is imported only here and only when a cluster is in use.
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -17,6 +18,8 @@ __all__ = ["WAIT_SECONDS", "DaskSweep", "worker_sweep"]
 
 WAIT_SECONDS = 0.2
 """How often a waiting sweep calls ``wait()`` (the job's cancellation check)."""
+
+_POLL_SECONDS = 0.01
 
 _T = TypeVar("_T")
 
@@ -37,7 +40,10 @@ class DaskSweep:
     ) -> list[_T]:
         """Submit one task per item, report each as it ends; results in item order."""
         client = self._client
-        scattered = client.scatter(dict(shared), hash=False)
+        # A list, not the dict: a scattered dict's keys would be the names themselves, the
+        # same for every sweep on the cluster.
+        data = client.scatter(list(shared.values()), hash=False)
+        scattered = dict(zip(shared, data, strict=True))
         futures = [client.submit(fn, x, pure=False, **scattered) for x in items]
         position = {f.key: i for i, f in enumerate(futures)}
         results: dict[int, _T] = {}
@@ -60,14 +66,17 @@ class DaskSweep:
 
 
 def _split_done(pending: set[Any]) -> tuple[set[Any], set[Any]]:
-    """Block up to :data:`WAIT_SECONDS` for a task to end; ``(finished, still pending)``."""
-    from distributed import wait as wait_for
+    """Wait up to :data:`WAIT_SECONDS` for a task to end; ``(finished, still pending)``.
 
-    try:
-        result = wait_for(list(pending), timeout=WAIT_SECONDS, return_when="FIRST_COMPLETED")
-    except TimeoutError:
-        return set(), pending
-    return set(result.done), set(result.not_done)
+    Polls ``Future.done`` (a local check): ``distributed.wait`` would need the client to be
+    the process's default one, which the API node's is not.
+    """
+    deadline = time.monotonic() + WAIT_SECONDS
+    while True:
+        finished = {f for f in pending if f.done()}
+        if finished or time.monotonic() >= deadline:
+            return finished, pending - finished
+        time.sleep(_POLL_SECONDS)
 
 
 class _WorkerSweep:

@@ -2,9 +2,10 @@
 
 The default runs jobs in a local :class:`~concurrent.futures.ProcessPoolExecutor` (a solve
 never blocks the event loop, nor the server's GIL); ``workers`` bounds how many run at once and
-the rest wait as ``queued``. A distributed engine (Dask) can take its place by implementing
-:class:`JobExecutor`: the job state lives in the store, and a worker needs only the
-:class:`~service.job_context.WorkerContext` (plain paths and numbers) and a job id.
+the rest wait as ``queued``. A Dask cluster takes its place behind the same
+:class:`JobExecutor` (``SIGMAQ_EXECUTOR=dask``, :mod:`service.dask_executor`): the job state
+lives in the store, and a worker needs only the :class:`~service.job_context.WorkerContext`
+(plain paths and numbers) and a job id.
 
 Only the context and the job id cross the process boundary (multiprocessing pickles these
 two plain values internally); every artifact is exchanged through the data directory in

@@ -181,6 +181,31 @@ def test_a_worker_killed_mid_solve_fails_the_job_with_the_reason(
     dask_client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
 
 
+def _ingest(cluster: LocalCluster, data_dir: Path, memory: int) -> dict[str, Any]:
+    settings = make_settings(
+        data_dir,
+        executor="dask",
+        dask_scheduler=cluster.scheduler_address,
+        inline_bytes=1,
+        ingest_memory_bytes=memory,
+    )
+    with TestClient(create_app(settings)) as api:
+        ds = upload(api, _grid_log(rows=20_000), _GRID_SPEC["log"]).json()
+        return wait_job(api, ds["job_id"], 60)
+
+
+def test_an_ingest_on_a_worker_keeps_its_memory_limit(
+    cluster: LocalCluster, tmp_path: Path
+) -> None:
+    # Within 1 MiB of address space even the reader's thread cannot start; which allocation
+    # fails first decides the message, so only the 422 of a refused parse is pinned here.
+    job = _ingest(cluster, tmp_path / "tight", 1024 * 1024)
+    assert job["status"] == "failed", job
+    assert job["error"]["status"] == 422
+    assert job["error"]["detail"].startswith("Cannot read the uploaded log: ")
+    assert _ingest(cluster, tmp_path / "default", 1024**3)["status"] == "succeeded"
+
+
 def _fitted_grid_world(tmp_path: Path) -> Any:
     log = tmp_path / "grid.csv"
     log.write_text(_grid_log(side=6, rows=1000))
