@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from service.dask_worker import run_dask_job, worker_died
@@ -32,12 +33,21 @@ _SHUTDOWN_SECONDS = 30.0
 
 
 class DaskJobExecutor:
-    """Runs jobs as tasks on the Dask cluster of scheduler ``address``."""
+    """Runs jobs as tasks on the Dask cluster of scheduler ``address``.
 
-    def __init__(self, context: WorkerContext, address: str) -> None:
+    ``on_done`` is called with the row of every job whose task ended, once the job ended.
+    """
+
+    def __init__(
+        self,
+        context: WorkerContext,
+        address: str,
+        on_done: Callable[[JobRow], None] | None = None,
+    ) -> None:
         from distributed import Client
 
         self._context = context
+        self._on_done = on_done
         self._store = Store(context.db_path)
         self._lock = threading.Lock()
         self._futures: dict[str, Any] = {}
@@ -61,6 +71,9 @@ class DaskJobExecutor:
             exc = future.exception()
             logger.error("job %s: its Dask task failed: %r", job_id, exc)
             self._store.complete_job(job_id, "failed", error=worker_died(job_id, repr(exc)))
+        row = self._store.get_job(job_id) if self._on_done is not None else None
+        if row is not None and self._on_done is not None:
+            self._on_done(row)
 
     def cancel(self, job_id: str) -> JobRow | None:
         """Flag the job; a job that no worker has started yet is dropped at once."""

@@ -27,6 +27,7 @@ from service.job_context import WorkerContext
 from service.leftovers import discard_interrupted
 from service.limits import BodyLimitMiddleware
 from service.metrics import Metrics, MetricsMiddleware
+from service.operation_ids import camel_case_operation_id
 from service.routes import datasets, health, jobs, models, policies
 from service.schemas import problem_response
 from service.settings import Settings
@@ -87,7 +88,10 @@ def create_app(settings: Settings) -> FastAPI:
         ingest_seconds=settings.ingest_seconds,
         keep_failed_uploads=settings.keep_failed_uploads,
     )
-    executor = make_executor(context, settings.executor, settings.workers, settings.dask_scheduler)
+    metrics = Metrics(store)
+    executor = make_executor(
+        context, settings.executor, settings.workers, metrics.observe_job, settings.dask_scheduler
+    )
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:
@@ -106,13 +110,14 @@ def create_app(settings: Settings) -> FastAPI:
         openapi_url="/openapi.json" if open_docs else None,
         docs_url=None,  # install_docs serves them without a CDN
         redoc_url=None,
+        generate_unique_id_function=camel_case_operation_id,
     )
     if open_docs:
         install_docs(app)
     app.state.settings = settings
     app.state.store = store
     app.state.executor = executor
-    app.state.metrics = Metrics(store)
+    app.state.metrics = metrics
     app.state.context = context
     install_handlers(app)
     # Added first, so innermost: metrics and the body cap see its requests too.

@@ -16,6 +16,10 @@ from core.report import Report
 from service import catalog, solving
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
+from service.etags import IfNoneMatchDep, tagged, with_etag
+from service.filters import CellFilterDep, ResourceStatusDep
+from service.locations import ACCEPTED_HEADERS, job_location
+from service.policy_exports import PARQUET_MEDIA_TYPE, select, table_csv, table_json, table_parquet
 from service.schemas import (
     ActionsPublic,
     ActRequest,
@@ -44,38 +48,68 @@ _NOT_READY: dict[int | str, dict[str, Any]] = {
     response_model=PolicyAccepted,
     status_code=status.HTTP_202_ACCEPTED,
     responses={
+        202: {"headers": ACCEPTED_HEADERS},
         404: problem_response("No model with this id."),
         409: problem_response("The model is not fitted (yet)."),
     },
 )
-def create_policy(body: PolicyCreate, store: StoreDep, executor: ExecutorDep) -> PolicyAccepted:
+def create_policy(
+    body: PolicyCreate, response: Response, store: StoreDep, executor: ExecutorDep
+) -> PolicyAccepted:
     """Queue a solve for a certain-optimal policy (a list of ξ gives the Fig. 2 curve)."""
     row = solving.accept_policy(body, store=store, executor=executor)
+    job_location(response, row.job_id or "", "queued")
     return PolicyAccepted(id=row.id, job_id=row.job_id or "", status=row.status)
 
 
 @router.get("", response_model=PoliciesPublic)
-def list_policies(store: StoreDep, page: PageDep) -> PoliciesPublic:
+def list_policies(
+    store: StoreDep, page: PageDep, status: ResourceStatusDep = None
+) -> PoliciesPublic:
     """List policies (their requests and states), oldest first."""
-    rows, count = store.list_resources("policy", offset=page.offset, limit=page.limit)
+    rows, count = store.list_resources(
+        "policy", offset=page.offset, limit=page.limit, status=status
+    )
     return PoliciesPublic(data=[policy_public(r) for r in rows], count=count)
 
 
-@router.get("/{policy_id}", response_model=Report, responses=_NOT_READY)
-def get_policy(policy_id: str, store: StoreDep, settings: SettingsDep) -> Response:
-    """Get the policy's report (the same Report that 'sigmaq solve' writes)."""
-    body = solving.report_bytes(store, settings.data_dir, policy_id)
-    return Response(body, media_type="application/json")
+@router.get(
+    "/{policy_id}",
+    response_model=Report,
+    responses=with_etag(_NOT_READY),
+    operation_id="getPolicyReport",
+)
+def get_policy(
+    policy_id: str,
+    store: StoreDep,
+    settings: SettingsDep,
+    cells: CellFilterDep,
+    if_none_match: IfNoneMatchDep = None,
+) -> Response:
+    """Get the policy's report (the same Report that 'sigmaq solve' writes).
+
+    With ?xi=, ?visited=, ?offset= or ?limit=, each solution's cells are cut to the rows the
+    table would show for the same query.
+    """
+    if cells.is_everything:
+        body = solving.report_bytes(store, settings.data_dir, policy_id)
+    else:
+        report = solving.ready_report(store, settings.data_dir, policy_id)
+        body = select(report, cells)[0].model_dump_json().encode()
+    return tagged(body, "application/json", if_none_match)
 
 
 @router.get(
     "/{policy_id}/report.html",
     response_class=HTMLResponse,
-    responses={**_NOT_READY, 200: {"content": {"text/html": {}}}},
+    responses=with_etag({**_NOT_READY, 200: {"content": {"text/html": {}}}}),
 )
-def get_policy_report_html(policy_id: str, store: StoreDep, settings: SettingsDep) -> HTMLResponse:
+def get_policy_report_html(
+    policy_id: str, store: StoreDep, settings: SettingsDep, if_none_match: IfNoneMatchDep = None
+) -> Response:
     """Get the policy's report as one self-contained HTML page (inline SVG plots, no CDN)."""
-    return HTMLResponse(solving.report_html(store, settings.data_dir, policy_id))
+    page = solving.report_html(store, settings.data_dir, policy_id).encode()
+    return tagged(page, "text/html; charset=utf-8", if_none_match)
 
 
 @router.get("/{policy_id}/status", response_model=PolicyPublic, responses=_NOT_FOUND)
@@ -87,24 +121,53 @@ def get_policy_status(policy_id: str, store: StoreDep) -> PolicyPublic:
 @router.get(
     "/{policy_id}/table",
     response_model=PolicyTable,
-    responses={**_NOT_READY, 200: {"content": {"text/csv": {}}}},
+    responses=with_etag(
+        {
+            **_NOT_READY,
+            200: {
+                "content": {
+                    "text/csv": {},
+                    PARQUET_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                }
+            },
+        }
+    ),
 )
 def get_policy_table(
     policy_id: str,
     store: StoreDep,
     settings: SettingsDep,
+    cells: CellFilterDep,
     format: Annotated[
-        Literal["json", "csv"], Query(description="'json' (default) or 'csv'.")
+        Literal["json", "csv", "parquet"],
+        Query(description="'json' (default), 'csv' or 'parquet'."),
     ] = "json",
-) -> Response | PolicyTable:
-    """Get the policy table, one row per (ξ, cell), as JSON or CSV."""
+    if_none_match: IfNoneMatchDep = None,
+) -> Response:
+    """Get the policy table, one row per (ξ, cell), as JSON, CSV or Parquet.
+
+    ?xi= keeps one solution of a sweep and ?visited= the cells with (or without) data; ?offset=
+    and ?limit= page the rows (without a limit, every row). 'count' is the number of rows
+    that match, before paging.
+    """
+    report = solving.ready_report(store, settings.data_dir, policy_id)
     if format == "csv":
-        text = solving.policy_csv(store, settings.data_dir, policy_id)
-        return Response(text, media_type="text/csv; charset=utf-8")
-    return solving.policy_json(store, settings.data_dir, policy_id)
+        text = table_csv(report, cells).encode()
+        return tagged(text, "text/csv; charset=utf-8", if_none_match)
+    if format == "parquet":
+        disposition = {"Content-Disposition": f'attachment; filename="{policy_id}.parquet"'}
+        body = table_parquet(report, cells)
+        return tagged(body, PARQUET_MEDIA_TYPE, if_none_match, disposition)
+    rows = table_json(report, cells).model_dump_json().encode()
+    return tagged(rows, "application/json", if_none_match)
 
 
-@router.post("/{policy_id}/act", response_model=ActionsPublic, responses=_NOT_READY)
+@router.post(
+    "/{policy_id}/act",
+    response_model=ActionsPublic,
+    responses=_NOT_READY,
+    operation_id="actOnPolicy",
+)
 async def act_on_states(
     policy_id: str, body: ActRequest, store: StoreDep, settings: SettingsDep
 ) -> Response:

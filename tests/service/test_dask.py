@@ -149,6 +149,12 @@ def test_upload_fit_solve_and_act_run_as_tasks_on_the_cluster(
     assert sum(str(key).startswith("solve_xi-") for key in keys) == 3
     report = api.get(f"/v1/policies/{pol['id']}").json()
     assert [s["xi"] for s in report["solutions"]] == [0.0, 1.0, 2.0]
+    # The executor observes each ended job in /metrics, as the local pool does.
+    line = 'sigmaq_job_duration_seconds_count{kind="solve",status="succeeded"} 1.0'
+    deadline = time.monotonic() + 10.0
+    while line not in api.get("/metrics").text and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert line in api.get("/metrics").text
     acted = api.post(f"/v1/policies/{pol['id']}/act", json={"state": [3.0], "xi": 1.0})
     assert acted.status_code == 200, acted.text
     assert acted.json()["data"][0]["q_u"] == report["solutions"][1]["cells"][3]["q_u"]
