@@ -7,6 +7,7 @@ exactly the sequential sweep's report.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -187,6 +188,12 @@ def test_a_worker_killed_mid_solve_fails_the_job_with_the_reason(
     dask_client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
 
 
+@functools.cache
+def _big_log() -> str:
+    """A parse that needs tens of MiB: more than a warm worker's free memory can hold."""
+    return _grid_log(rows=200_000)
+
+
 def _ingest(cluster: LocalCluster, data_dir: Path, memory: int) -> dict[str, Any]:
     settings = make_settings(
         data_dir,
@@ -196,15 +203,15 @@ def _ingest(cluster: LocalCluster, data_dir: Path, memory: int) -> dict[str, Any
         ingest_memory_bytes=memory,
     )
     with TestClient(create_app(settings)) as api:
-        ds = upload(api, _grid_log(rows=20_000), _GRID_SPEC["log"]).json()
+        ds = upload(api, _big_log(), _GRID_SPEC["log"]).json()
         return wait_job(api, ds["job_id"], 60)
 
 
 def test_an_ingest_on_a_worker_keeps_its_memory_limit(
     cluster: LocalCluster, tmp_path: Path
 ) -> None:
-    # Within 1 MiB of address space even the reader's thread cannot start; which allocation
-    # fails first decides the message, so only the 422 of a refused parse is pinned here.
+    # Within 1 MiB of new address space a parse of 200,000 rows fails; which allocation fails
+    # first (a reader thread, a column) decides the message, so only the 422 is pinned.
     job = _ingest(cluster, tmp_path / "tight", 1024 * 1024)
     assert job["status"] == "failed", job
     assert job["error"]["status"] == 422
