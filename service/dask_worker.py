@@ -21,7 +21,7 @@ from service.leftovers import discard_failed
 from service.store import Store
 from service.worker import run_job
 
-__all__ = ["run_dask_job", "worker_died"]
+__all__ = ["limit_ingest_here", "run_dask_job", "worker_died"]
 
 logger = logging.getLogger("sigmaq.service")
 
@@ -40,7 +40,7 @@ def worker_died(job_id: str, cause: str) -> dict[str, Any]:
 
 def run_dask_job(context: WorkerContext, job_id: str) -> None:
     """Run one job on this Dask worker, or fail it if an earlier worker died running it."""
-    _limit_ingest_here()
+    limit_ingest_here()
     store = Store(context.db_path)
     job = store.get_job(job_id)
     if job is not None and job.status == "running":
@@ -53,7 +53,7 @@ def run_dask_job(context: WorkerContext, job_id: str) -> None:
     run_job(context, job_id)
 
 
-def _limit_ingest_here() -> None:
+def limit_ingest_here() -> None:
     """Let the ingest memory limit apply in this worker process, if it runs one task at a time.
 
     The limit is on the process's address space (RLIMIT_AS): in a worker with several threads

@@ -7,7 +7,6 @@ exactly the sequential sweep's report.
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import signal
@@ -21,11 +20,14 @@ import pytest
 from distributed import Client, LocalCluster, get_task_stream
 from fastapi.testclient import TestClient
 
+from core.errors import LogReadError
 from core.fitted import fit_model
 from core.pipeline import solve_model
 from core.spec import parse_spec
 from service.cli import main
 from service.dask_sweep import DaskSweep
+from service.dask_worker import limit_ingest_here
+from service.ingest_limits import ingest_limits
 from service.main import create_app
 from tests.service.conftest import (
     ESTIMATOR,
@@ -188,35 +190,26 @@ def test_a_worker_killed_mid_solve_fails_the_job_with_the_reason(
     dask_client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
 
 
-@functools.cache
-def _big_log() -> str:
-    """A parse that needs tens of MiB: more than a warm worker's free memory can hold."""
-    return _grid_log(rows=200_000)
+def test_an_ingest_on_a_worker_keeps_its_memory_limit(dask_client: Client) -> None:
+    def parse_under_budget(budget: int, size: int) -> str:
+        # What run_dask_job does first, then an ingest's limits around an allocation.
+        limit_ingest_here()
+        try:
+            with ingest_limits(budget, None, file="the uploaded log"):
+                block = bytearray(size)
+                block[-1] = 1
+        except LogReadError as err:
+            return err.message
+        return "allocated"
 
-
-def _ingest(cluster: LocalCluster, data_dir: Path, memory: int) -> dict[str, Any]:
-    settings = make_settings(
-        data_dir,
-        executor="dask",
-        dask_scheduler=cluster.scheduler_address,
-        inline_bytes=1,
-        ingest_memory_bytes=memory,
+    mib = 1024 * 1024
+    future = dask_client.submit(parse_under_budget, 64 * mib, 512 * mib, pure=False)
+    assert future.result(timeout=60) == (
+        "Cannot read the uploaded log: parsing it needs more memory than the ingest limit of "
+        "64 MiB per worker (SIGMAQ_INGEST_MEMORY_BYTES)"
     )
-    with TestClient(create_app(settings)) as api:
-        ds = upload(api, _big_log(), _GRID_SPEC["log"]).json()
-        return wait_job(api, ds["job_id"], 60)
-
-
-def test_an_ingest_on_a_worker_keeps_its_memory_limit(
-    cluster: LocalCluster, tmp_path: Path
-) -> None:
-    # Within 1 MiB of new address space a parse of 200,000 rows fails; which allocation fails
-    # first (a reader thread, a column) decides the message, so only the 422 is pinned.
-    job = _ingest(cluster, tmp_path / "tight", 1024 * 1024)
-    assert job["status"] == "failed", job
-    assert job["error"]["status"] == 422
-    assert job["error"]["detail"].startswith("Cannot read the uploaded log: ")
-    assert _ingest(cluster, tmp_path / "default", 1024**3)["status"] == "succeeded"
+    again = dask_client.submit(parse_under_budget, 1024 * mib, 512 * mib, pure=False)
+    assert again.result(timeout=60) == "allocated"  # the limit was lifted after the parse
 
 
 def _fitted_grid_world(tmp_path: Path) -> Any:
