@@ -41,6 +41,7 @@ from core.spec import (
     UniformStart,
 )
 from core.stages import CHECK, EVALUATE, FIT, READ, StageCallback, fit_stages, solve_stage
+from core.sweep import SweepMap, solve_xi
 
 __all__ = ["FittedModel", "PolicyLookup", "act", "fit_model", "run", "solve_model"]
 
@@ -58,6 +59,7 @@ class _Progress:
     report: SolveProgress | None
     tasks: int
     done: int = 0
+    last: tuple[int, float] = (0, 0.0)
 
     def callback(self) -> Callable[[int, float], None] | None:
         if self.report is None:
@@ -71,8 +73,14 @@ class _Progress:
 
     def finish(self, iteration: int, residual: float) -> None:
         self.done += 1
+        self.last = (iteration, residual)
         if self.report is not None:
             self.report(self.done / self.tasks, iteration, residual)
+
+    def tick(self) -> None:
+        """Report again while waiting for remote tasks (how a cancellation is noticed)."""
+        if self.report is not None:
+            self.report(self.done / self.tasks, *self.last)
 
 
 def solve_model(
@@ -81,6 +89,7 @@ def solve_model(
     *,
     progress: SolveProgress | None = None,
     stage: StageCallback | None = None,
+    sweep: SweepMap | None = None,
 ) -> Report:
     """Solve the fitted model for every ξ of the solve spec and build the report.
 
@@ -100,6 +109,9 @@ def solve_model(
         stage: Told each stage as it begins (:mod:`core.stages`): certain-optimal ``fit``,
             ``solve ξ k of n`` per ξ, ``evaluate``, ``check``; improvement ``fit``,
             ``solve ξ 1-n of n``, ``check``, ``evaluate``. If it raises, the solve stops.
+        sweep: Runs the certain-optimal solves of the ξ values (and of ξ = 0) as separate
+            tasks (:mod:`core.sweep`; same results); None solves them here, one by one. Its
+            progress then moves per finished solve, not per iteration.
 
     Returns:
         The report.
@@ -118,27 +130,31 @@ def solve_model(
     track = _Progress(progress, len(xis) + (0 not in xis) + 2)
 
     def run_one(xi: float) -> SolveResult:
-        result = solvers.solve(
-            estimate,
-            xi=xi,
-            gamma=solve.gamma,
-            method=solve.method,
-            policy=solve.policy,
-            tol=solve.tolerance,
-            max_iter=solve.max_iterations,
-            start=start,
-            report_evaluation=solve.evaluation,
-            callback=track.callback(),
-        )
+        cb = track.callback()
+        result = solve_xi(xi, estimate=estimate, solve=solve, start=start, callback=cb)
         track.finish(result.nit, float(result.residuals[-1]) if result.nit else 0.0)
         return result
 
-    results = []
-    for k, xi in enumerate(xis, start=1):
-        tell(solve_stage(k, len(xis)))
-        results.append(run_one(xi))
-    tell(EVALUATE)
-    zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
+    if sweep is None:
+        results = []
+        for k, xi in enumerate(xis, start=1):
+            tell(solve_stage(k, len(xis)))
+            results.append(run_one(xi))
+        tell(EVALUATE)
+        zero = results[xis.index(0)] if 0 in xis else run_one(0.0)
+    else:
+        wanted = list(xis) if 0 in xis else [*xis, 0.0]
+        # The solves run at once on the cluster: one stage for the whole sweep.
+        tell(solve_stage(1, len(xis), len(xis)))
+
+        def done(_: int, r: SolveResult) -> None:
+            track.finish(r.nit, float(r.residuals[-1]) if r.nit else 0.0)
+
+        shared = {"estimate": estimate, "solve": solve, "start": start}
+        solved = sweep(solve_xi, wanted, shared, done, track.tick)
+        tell(EVALUATE)
+        results = solved[: len(xis)]
+        zero = results[xis.index(0)] if 0 in xis else solved[-1]
     behaviour = solvers.evaluate(
         estimate,
         model.coverage.behaviour,
@@ -227,6 +243,7 @@ def run(
     holdout: float = 0.0,
     seed: int = 0,
     max_cells: int = DEFAULT_MAX_CELLS,
+    sweep: SweepMap | None = None,
 ) -> Report:
     """Read a log file, fit the model and solve it (what ``sigmaq solve`` does).
 
@@ -241,6 +258,7 @@ def run(
         holdout: See :func:`fit_model`.
         seed: See :func:`fit_model`.
         max_cells: See :func:`fit_model`.
+        sweep: See :func:`solve_model`.
 
     Returns:
         The report.
@@ -262,7 +280,7 @@ def run(
         seed=seed,
         max_cells=max_cells,
     )
-    return solve_model(model, spec.solve, progress=solve_progress, stage=stage)
+    return solve_model(model, spec.solve, progress=solve_progress, stage=stage, sweep=sweep)
 
 
 def _start(

@@ -12,14 +12,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import pydantic
 
 from core.errors import CoreError
 from service.pydantic_text import error_message
+
+if TYPE_CHECKING:
+    from core.sweep import SweepMap
 
 __all__ = ["main"]
 
@@ -28,6 +32,9 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_CANNOT_START = 3
 EXIT_DATA_DIR_IN_USE = 4
+
+_CONNECT_SECONDS = 10
+"""How long ``solve --scheduler`` tries to reach the scheduler."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -64,6 +71,11 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="no progress bar or summary on stderr (the bar shows only on a terminal)",
     )
+    solve.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="solve the ξ values on the Dask cluster of this scheduler (needs the dask extra)",
+    )
 
     report = sub.add_parser("report", help="render a report JSON as the HTML review page")
     report.add_argument("report", type=Path, metavar="REPORT", help="a report JSON file")
@@ -94,13 +106,14 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     kwargs: dict[str, Any] = {"holdout": args.holdout, "seed": args.seed}
     if args.max_cells is not None:
         kwargs["max_cells"] = args.max_cells
-    with RunProgress.for_stream(err, quiet=args.quiet) as bar:
+    with RunProgress.for_stream(err, quiet=args.quiet) as bar, _sweep(args.scheduler) as sweep:
         report = run(
             args.log,
             spec,
             fit_progress=bar.fit,
             solve_progress=bar.solve,
             stage=bar.stage,
+            sweep=sweep,
             **kwargs,
         )
     text = report.model_dump_json(indent=2) + "\n"
@@ -128,6 +141,30 @@ def _solve(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         n_warn = len(report.warnings) + sum(len(s.warnings) for s in report.solutions)
         print(f"sigmaq: model check {verdict}; {n_warn} warning(s) in the report", file=err)
     return EXIT_OK
+
+
+@contextmanager
+def _sweep(address: str | None) -> Iterator[SweepMap | None]:
+    """The Dask sweep of the scheduler at ``address`` while the block runs (None: local)."""
+    if address is None:
+        yield None
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        msg = "--scheduler needs Dask: pip install 'sigmaq[dask]'"
+        raise CoreError(msg) from None
+    from service.dask_sweep import DaskSweep
+
+    try:
+        client = Client(address, timeout=_CONNECT_SECONDS)
+    except (OSError, TimeoutError) as error:
+        msg = f"cannot reach the Dask scheduler {address!r}: {error}"
+        raise CoreError(msg) from None
+    try:
+        yield DaskSweep(client)
+    finally:
+        client.close()
 
 
 def _write(path: Path, text: str) -> None:

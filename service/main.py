@@ -113,8 +113,12 @@ def create_app(settings: Settings) -> FastAPI:
         keep_failed_uploads=settings.keep_failed_uploads,
     )
     metrics = Metrics(store)
-    executor = make_executor(context, settings.executor, settings.workers, metrics.observe_job)
-    inline_parser = InlineParser(context, settings.executor, _INLINE_PARSES)
+    executor = make_executor(
+        context, settings.executor, settings.workers, metrics.observe_job, settings.dask_scheduler
+    )
+    inline_parser = InlineParser(
+        context, "thread" if settings.executor == "thread" else "process", _INLINE_PARSES
+    )
 
     @asynccontextmanager
     async def lifespan(running: FastAPI) -> AsyncIterator[None]:

@@ -31,6 +31,7 @@ from core.spec import LogSpec
 from core.stages import READ, fit_stages
 from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
+from service.dask_sweep import worker_sweep
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import Conflict, NotFound
 from service.ingest_limits import ingest_limits
@@ -226,8 +227,13 @@ def solve_policy(
         A small summary for the row: ξ values, whether every solve converged.
     """
     model = load_model(context.data_dir, request.model_id)
+    # On a Dask worker the sweep's solves fan out over the cluster (service/dask_sweep.py).
     report = solve_model(
-        model, request.solve, progress=progress, stage=None if progress is None else progress.stage
+        model,
+        request.solve,
+        progress=progress,
+        stage=None if progress is None else progress.stage,
+        sweep=worker_sweep(),
     )
     directory = resource_dir(context.data_dir, "policy", policy_id)
     directory.mkdir(parents=True, exist_ok=True)
