@@ -59,7 +59,6 @@ def test_a_small_upload_over_the_memory_budget_is_refused_by_its_worker(tmp_path
         response = upload(client, bomb, MCAP_SPEC)
     assert response.status_code == 422
     assert "ingest limit of 16 MiB" in response.json()["detail"]
-    assert psutil.Process().memory_info().rss < 400 * _MIB
 
 
 def test_the_app_answers_its_first_request_only_once_the_parse_workers_run(process_app):

@@ -5,10 +5,17 @@ from pathlib import Path
 
 from service.store import SCHEMA_VERSION, JobRow, ResourceRow, Store, new_id, utc_now
 
-# The version-1 jobs table, as SigmaQ created it before the stage column.
+# A version-1 database, as SigmaQ created it before the stage column.
 _V1 = """
 CREATE TABLE schema_version (version INTEGER NOT NULL);
 INSERT INTO schema_version (version) VALUES (1);
+CREATE TABLE resources (
+    id TEXT PRIMARY KEY, kind TEXT NOT NULL, created_at TEXT NOT NULL, status TEXT NOT NULL,
+    parent_id TEXT REFERENCES resources(id), job_id TEXT, request TEXT NOT NULL, summary TEXT,
+    error TEXT
+);
+CREATE INDEX resources_kind ON resources(kind, created_at);
+CREATE INDEX resources_parent ON resources(parent_id);
 CREATE TABLE jobs (
     id TEXT PRIMARY KEY, kind TEXT NOT NULL, target_id TEXT NOT NULL, created_at TEXT NOT NULL,
     status TEXT NOT NULL, progress REAL NOT NULL DEFAULT 0, iteration INTEGER, residual REAL,
