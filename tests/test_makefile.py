@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 from pathlib import Path
 
@@ -15,8 +16,16 @@ TEST_TOOLS = ("[test]", "pytest", "ruff", "mypy", "hadolint", "playwright", "stu
 
 
 def dry_run(target: str) -> list[str]:
+    # Under `make test` the outer make's flags and level are inherited: without them (and with
+    # --no-print-directory) the output is the same as from a shell.
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     result = subprocess.run(
-        ["make", "-n", "-B", target], cwd=ROOT, capture_output=True, text=True, check=True
+        ["make", "--no-print-directory", "-n", "-B", target],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
     )
     return result.stdout.splitlines()
 
