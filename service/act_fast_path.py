@@ -13,10 +13,10 @@ from fastapi.routing import APIRoute
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service import solving
+from service.act_schemas import ActRequest
 from service.auth import authenticate
 from service.limits import declared_length
 from service.routes.policies import act_on_states, act_response, router
-from service.schemas import ActRequest
 from service.settings import Settings
 from service.store import Store
 

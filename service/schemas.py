@@ -10,16 +10,13 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field
 
 from core.report import CellPolicy
 from core.spec import EstimatorSpec, GridSpec, LogSpec, SolveSpec
 from service.resources import JobKind, JobStatus, ResourceStatus
 
 __all__ = [
-    "ActRequest",
-    "ActResult",
-    "ActionsPublic",
     "CellCoverage",
     "CellsCoverage",
     "Coverage",
@@ -41,6 +38,7 @@ __all__ = [
     "PolicyTableRow",
     "Preview",
     "Problem",
+    "Schema",
     "TimeRange",
     "problem_response",
 ]
@@ -69,11 +67,13 @@ _CREATED = Field(
 )
 
 
-class _Schema(BaseModel):
+class Schema(BaseModel):
+    """Base of every API schema: unknown fields and non-finite numbers are refused."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
-class Problem(_Schema):
+class Problem(Schema):
     """An error, as ``application/problem+json`` (RFC 9457), with extension members."""
 
     model_config = ConfigDict(extra="allow")
@@ -100,7 +100,7 @@ def problem_response(description: str) -> dict[str, Any]:
     return {"description": description, "content": {"application/problem+json": {"schema": schema}}}
 
 
-class Health(_Schema):
+class Health(Schema):
     """Liveness of the service."""
 
     status: Literal["ok"] = Field(
@@ -112,7 +112,7 @@ class Health(_Schema):
 # --- jobs -----------------------------------------------------------------------------------
 
 
-class JobPublic(_Schema):
+class JobPublic(Schema):
     """A job: ingest of a large upload, a model fit, or a solve."""
 
     id: str = Field(description="Job id.", examples=["jb_5e0c1d2f3a4b5c6d"])
@@ -155,7 +155,7 @@ class JobPublic(_Schema):
     finished_at: str | None = Field(default=None, description="When it ended.", examples=[None])
 
 
-class JobsPublic(_Schema):
+class JobsPublic(Schema):
     """A page of jobs."""
 
     data: list[JobPublic] = Field(description="The jobs on this page, oldest first.")
@@ -165,14 +165,14 @@ class JobsPublic(_Schema):
 # --- datasets -------------------------------------------------------------------------------
 
 
-class TimeRange(_Schema):
+class TimeRange(Schema):
     """First and last log time, in seconds."""
 
     start: float = Field(description="Earliest time in the log, seconds.", examples=[0.0])
     end: float = Field(description="Latest time in the log, seconds.", examples=[3600.0])
 
 
-class DatasetSummary(_Schema):
+class DatasetSummary(Schema):
     """What the parsed log holds."""
 
     rows: int = Field(description="Rows of the canonical table.", examples=[10000])
@@ -204,7 +204,7 @@ class DatasetSummary(_Schema):
     )
 
 
-class DatasetPublic(_Schema):
+class DatasetPublic(Schema):
     """An uploaded log and, once parsed, its summary."""
 
     id: str = Field(description="Dataset id.", examples=["ds_3f9a0c2e1b7d4a65"])
@@ -219,14 +219,14 @@ class DatasetPublic(_Schema):
     error: Problem | None = Field(default=None, description="Why parsing failed.", examples=[None])
 
 
-class DatasetsPublic(_Schema):
+class DatasetsPublic(Schema):
     """A page of datasets."""
 
     data: list[DatasetPublic] = Field(description="The datasets on this page, oldest first.")
     count: int = Field(description="Total number of datasets.", examples=[1])
 
 
-class Preview(_Schema):
+class Preview(Schema):
     """The first rows of a dataset's canonical table."""
 
     columns: list[str] = Field(
@@ -242,7 +242,7 @@ class Preview(_Schema):
 # --- models ---------------------------------------------------------------------------------
 
 
-class ModelCreate(_Schema):
+class ModelCreate(Schema):
     """Discretise a dataset with a grid and fit an estimator on it."""
 
     dataset_id: str = Field(description="The dataset to fit on.", examples=["ds_3f9a0c2e1b7d4a65"])
@@ -262,7 +262,7 @@ class ModelCreate(_Schema):
     )
 
 
-class Coverage(_Schema):
+class Coverage(Schema):
     """How well the data cover the grid."""
 
     cells: int = Field(description="Cells of the grid.", examples=[36])
@@ -295,7 +295,7 @@ class Coverage(_Schema):
     )
 
 
-class ModelSummary(_Schema):
+class ModelSummary(Schema):
     """What was fitted."""
 
     cells: int = Field(description="Number of grid cells S.", examples=[36])
@@ -315,7 +315,7 @@ class ModelSummary(_Schema):
     warnings: list[str] = Field(description="Things worth knowing about the fit.", examples=[[]])
 
 
-class CellCoverage(_Schema):
+class CellCoverage(Schema):
     """The data in one grid cell."""
 
     cell: int = Field(description="Row-major cell id.", examples=[14])
@@ -330,14 +330,14 @@ class CellCoverage(_Schema):
     )
 
 
-class CellsCoverage(_Schema):
+class CellsCoverage(Schema):
     """A page of cells with their observation counts, in cell-id order."""
 
     data: list[CellCoverage] = Field(description="The cells on this page.")
     count: int = Field(description="Total number of cells.", examples=[36])
 
 
-class ModelPublic(_Schema):
+class ModelPublic(Schema):
     """A fitted model."""
 
     id: str = Field(description="Model id.", examples=["md_7b6a5c4d3e2f1a0b"])
@@ -357,7 +357,7 @@ class ModelPublic(_Schema):
     error: Problem | None = Field(default=None, description="Why the fit failed.", examples=[None])
 
 
-class ModelsPublic(_Schema):
+class ModelsPublic(Schema):
     """A page of models."""
 
     data: list[ModelPublic] = Field(description="The models on this page, oldest first.")
@@ -377,7 +377,7 @@ class PolicyCreate(SolveSpec):
         return SolveSpec.model_validate(self.model_dump(exclude={"model_id"}))
 
 
-class PolicyPublic(_Schema):
+class PolicyPublic(Schema):
     """A policy resource (its report is at GET /v1/policies/{id})."""
 
     id: str = Field(description="Policy id.", examples=["po_9a8b7c6d5e4f3a2b"])
@@ -391,7 +391,7 @@ class PolicyPublic(_Schema):
     )
 
 
-class PolicyAccepted(_Schema):
+class PolicyAccepted(Schema):
     """The answer to POST /v1/policies: the solve runs as a job."""
 
     id: str = Field(description="Policy id.", examples=["po_9a8b7c6d5e4f3a2b"])
@@ -401,7 +401,7 @@ class PolicyAccepted(_Schema):
     status: ResourceStatus = _STATUS
 
 
-class PoliciesPublic(_Schema):
+class PoliciesPublic(Schema):
     """A page of policies."""
 
     data: list[PolicyPublic] = Field(description="The policies on this page, oldest first.")
@@ -414,91 +414,8 @@ class PolicyTableRow(CellPolicy):
     xi: float = Field(description="ξ of the solution this row belongs to.", examples=[1.0])
 
 
-class PolicyTable(_Schema):
+class PolicyTable(Schema):
     """The policy table: one row per (ξ, cell), solutions in request order."""
 
     data: list[PolicyTableRow] = Field(description="The rows (of this page).")
     count: int = Field(description="Rows that match the filters, before paging.", examples=[36])
-
-
-class ActRequest(_Schema):
-    """One state vector or several; each has one value per state key of the log spec."""
-
-    state: list[float] | None = Field(
-        default=None, description="One state vector.", examples=[[110.0, 0.2]]
-    )
-    states: list[list[float]] | None = Field(
-        default=None,
-        description="Several state vectors.",
-        examples=[[[110.0, 0.2], [95.0, 0.4]]],
-    )
-    xi: float | None = Field(
-        default=None,
-        description="Which ξ of a sweep to use; required when the policy holds several.",
-        examples=[None],
-    )
-    fallback: Literal["operators", "refuse"] = Field(
-        default="operators",
-        description=(
-            "In a cell without data: 'operators' answers the operators' distribution "
-            "estimated from the log (deferred: true); 'refuse' answers 422."
-        ),
-        examples=["operators"],
-    )
-
-    @model_validator(mode="after")
-    def _exactly_one(self) -> ActRequest:
-        if (self.state is None) == (self.states is None):
-            msg = "give exactly one of 'state' (one vector) or 'states' (a list of vectors)"
-            raise ValueError(msg)
-        if self.states is not None and not self.states:
-            msg = "'states' must hold at least one state vector"
-            raise ValueError(msg)
-        return self
-
-    def vectors(self) -> list[list[float]]:
-        """The state vectors as a list (one entry for ``state``)."""
-        return [self.state] if self.state is not None else list(self.states or [])
-
-
-class ActResult(_Schema):
-    """What the policy suggests in one state."""
-
-    state: list[float] = Field(description="The state vector as given.", examples=[[110.0, 0.2]])
-    cell: int = Field(description="Grid cell of the state (row-major id).", examples=[14])
-    index: list[int] = Field(description="Bin index per dimension.", examples=[[2, 2]])
-    clipped: bool = Field(
-        description="Whether a value lay outside the grid (clipped to the border).",
-        examples=[False],
-    )
-    visits: int = Field(description="Logged transitions from the cell.", examples=[37])
-    supported: bool = Field(
-        description="Whether the log has data in the cell (visits > 0).", examples=[True]
-    )
-    deferred: bool = Field(
-        description=(
-            "Whether the policy leaves the cell to the operators: probs are their "
-            "distribution estimated from the log."
-        ),
-        examples=[False],
-    )
-    probs: list[float] = Field(description="π(a|cell) per action index.", examples=[[0.0, 1.0]])
-    action: int = Field(
-        description="The suggested action index (highest π, lowest index on ties).",
-        examples=[1],
-    )
-    action_value: float = Field(
-        description="The suggested action's logged code (or bin centre).", examples=[1.0]
-    )
-    q: list[float] = Field(description="Q(cell, a) per action.", examples=[[41.2, 43.0]])
-    sigma_q: list[float] = Field(description="σQ(cell, a) per action.", examples=[[2.1, 1.9]])
-    q_u: list[float] = Field(
-        description="Q − ξσQ per action (the guaranteed performance).", examples=[[39.1, 41.1]]
-    )
-
-
-class ActionsPublic(_Schema):
-    """The policy's suggestion for each state, in request order."""
-
-    data: list[ActResult] = Field(description="One entry per state.")
-    count: int = Field(description="Number of states.", examples=[1])

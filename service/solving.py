@@ -12,15 +12,11 @@ from core.report import Report
 from core.serving import Suggestion
 from core.spec import StatesStart
 from service import catalog
+from service.act_schemas import ActionsPublic, ActRequest, ActResult
 from service.documents import ModelRequest, PolicyRequest
 from service.errors import Conflict
 from service.executor import JobExecutor
-from service.schemas import (
-    ActionsPublic,
-    ActRequest,
-    ActResult,
-    PolicyCreate,
-)
+from service.schemas import PolicyCreate
 from service.store import ResourceRow, Store, new_id
 from service.tasks import load_grid, load_report, load_report_bytes
 

@@ -14,6 +14,7 @@ from fastapi.responses import HTMLResponse
 
 from core.report import Report
 from service import catalog, solving
+from service.act_schemas import ActionsPublic, ActRequest
 from service.convert import policy_public
 from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.etags import IfNoneMatchDep, tagged, with_etag
@@ -21,8 +22,6 @@ from service.filters import CellFilterDep, ResourceStatusDep
 from service.locations import ACCEPTED_HEADERS, job_location
 from service.policy_exports import PARQUET_MEDIA_TYPE, select, table_csv, table_json, table_parquet
 from service.schemas import (
-    ActionsPublic,
-    ActRequest,
     PoliciesPublic,
     PolicyAccepted,
     PolicyCreate,

@@ -4,6 +4,8 @@ from typing import Any
 
 import pytest
 
+import service.act_schemas
+import service.schemas
 from service.openapi import generate
 
 SPEC = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
@@ -58,28 +60,28 @@ def test_the_document_is_sorted_indented_and_ends_with_a_newline(current: str) -
     )
 
 
+_SCHEMA_MODULES = (service.schemas, service.act_schemas)
+
+
 def _own_fields() -> list[tuple[str, str, Any]]:
     import inspect
 
     from pydantic import BaseModel
 
-    import service.schemas as schemas
-
     out = []
-    for name in schemas.__all__:
-        cls = getattr(schemas, name)
-        if inspect.isclass(cls) and issubclass(cls, BaseModel):
-            own = inspect.get_annotations(cls)
-            out += [(name, f, cls.model_fields[f]) for f in own if f in cls.model_fields]
+    for module in _SCHEMA_MODULES:
+        for name in module.__all__:
+            cls = getattr(module, name)
+            if inspect.isclass(cls) and issubclass(cls, BaseModel):
+                own = inspect.get_annotations(cls)
+                out += [(name, f, cls.model_fields[f]) for f in own if f in cls.model_fields]
     return out
 
 
 def test_every_service_schema_field_has_a_description_and_an_example() -> None:
-    import service.schemas as schemas
-
     def nested(annotation: Any) -> bool:
         text = str(annotation)
-        return any(f"service.schemas.{n}" in text for n in schemas.__all__)
+        return any(f"{m.__name__}.{n}" in text for m in _SCHEMA_MODULES for n in m.__all__)
 
     fields = _own_fields()
     assert len(fields) > 80
