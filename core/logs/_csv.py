@@ -19,7 +19,7 @@ import pyarrow.csv as pacsv
 from core.errors import LogReadError
 from core.logs._convert import RawBatch
 from core.logs._csv_scan import find_bad_line, find_ragged_row, header_line, line_too_long
-from core.logs._file import FileSource
+from core.logs._file import TableSource
 from core.logs._values import FALSE, TRUE
 from core.logs.stats import LogStats
 from core.spec import LogSpec
@@ -31,7 +31,7 @@ _MIN_BLOCK = 1 << 20
 _MAX_BLOCK = 2 << 20
 
 
-class CsvSource(FileSource):
+class CsvSource(TableSource):
     """Reads a CSV log as :class:`RawBatch` objects of at most ``chunk_rows`` rows.
 
     Use as a context manager; :meth:`batches` may be called once.
@@ -44,30 +44,14 @@ class CsvSource(FileSource):
     """
 
     def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
-        super().__init__(path)
-        self._spec = spec
-        self._chunk_rows = chunk_rows
-        self._stats = stats
+        super().__init__(path, spec, chunk_rows, stats)
         self._numeric: set[str] = set()
-        self._next_row = 1
-
-    def where(self, row: int, key: str) -> str:
-        """Position text for error messages."""
-        return f"row {row}, column {key!r}"
-
-    def expected(self, code: int, key: str) -> str | None:
-        """CSV has no source-specific expectations."""
-        return None
 
     def position(self) -> str:
         """Where the reading is, for a failure of the parser."""
         if self._next_row <= 1:
             return "the header or the first data row" if self._spec.header else "data row 1"
         return f"a line after data row {self._next_row - 1}"
-
-    def span(self, first: int, last: int) -> str:
-        """A range of data rows, for error messages."""
-        return f"data rows {first}–{last}"
 
     def batches(self) -> Iterator[RawBatch]:
         """Yield the raw batches in file order."""

@@ -1,4 +1,4 @@
-"""The open-file part shared by the log sources: opening, closing, the context manager."""
+"""The open-file part shared by the log sources, and the row-and-column part of the tabular ones."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ from types import TracebackType
 from typing import IO, Self
 
 from core.errors import LogReadError
+from core.logs.stats import LogStats
+from core.spec import LogSpec
 
-__all__ = ["FileSource"]
+__all__ = ["FileSource", "TableSource"]
 
 
 class FileSource:
@@ -58,3 +60,33 @@ class FileSource:
             msg = f"the reader of {self.path} is closed"
             raise RuntimeError(msg)
         return self._file
+
+
+class TableSource(FileSource):
+    """A log file of rows and named columns (CSV, Parquet): the places errors name.
+
+    Args:
+        path: The file.
+        spec: The log specification.
+        chunk_rows: Largest batch, in rows.
+        stats: Receives the columns found and the number of rows read.
+    """
+
+    def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
+        super().__init__(path)
+        self._spec = spec
+        self._chunk_rows = chunk_rows
+        self._stats = stats
+        self._next_row = 1
+
+    def where(self, row: int, key: str) -> str:
+        """Position text for error messages."""
+        return f"row {row}, column {key!r}"
+
+    def expected(self, code: int, key: str) -> str | None:
+        """A table has no source-specific expectations."""
+        return None
+
+    def span(self, first: int, last: int) -> str:
+        """A range of data rows, for error messages."""
+        return f"data rows {first}–{last}"

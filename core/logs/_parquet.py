@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -29,9 +28,7 @@ import pyarrow.parquet as pq
 
 from core.errors import LogReadError
 from core.logs._convert import RawBatch
-from core.logs._file import FileSource
-from core.logs.stats import LogStats
-from core.spec import LogSpec
+from core.logs._file import TableSource
 
 __all__ = ["ParquetSource", "parquet_reference"]
 
@@ -52,7 +49,7 @@ def _is_list(kind: pa.DataType) -> bool:
     )
 
 
-class ParquetSource(FileSource):
+class ParquetSource(TableSource):
     """Reads a Parquet log as :class:`RawBatch` objects of at most ``chunk_rows`` rows.
 
     Args:
@@ -62,30 +59,11 @@ class ParquetSource(FileSource):
         stats: Receives the columns found and the number of rows read.
     """
 
-    def __init__(self, path: Path, spec: LogSpec, chunk_rows: int, stats: LogStats) -> None:
-        super().__init__(path)
-        self._spec = spec
-        self._chunk_rows = chunk_rows
-        self._stats = stats
-        self._next_row = 1
-
-    def where(self, row: int, key: str) -> str:
-        """Position text for error messages."""
-        return f"row {row}, column {key!r}"
-
-    def expected(self, code: int, key: str) -> str | None:
-        """Parquet has no source-specific expectations."""
-        return None
-
     def position(self) -> str:
         """Where the reading is, for a failure of the Parquet decoder."""
         if self._next_row <= 1:
             return "the file footer or the first row group"
         return f"a row after data row {self._next_row - 1}"
-
-    def span(self, first: int, last: int) -> str:
-        """A range of data rows, for error messages."""
-        return f"data rows {first}–{last}"
 
     def batches(self) -> Iterator[RawBatch]:
         """Yield the raw batches in file order."""
