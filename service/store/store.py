@@ -25,6 +25,7 @@ from sqlalchemy import (
     ColumnElement,
     Connection,
     Select,
+    Table,
     TextClause,
     bindparam,
     func,
@@ -191,15 +192,22 @@ class Store:
         where: list[ColumnElement[bool]] = [resources.c.kind == kind]
         if status is not None:
             where.append(resources.c.status == status)
+        rows, count = self._page(resources, where, offset, limit)
+        return [resource_from(r) for r in rows], count
+
+    def _page(
+        self, table: Table, where: list[ColumnElement[bool]], offset: int, limit: int
+    ) -> tuple[Sequence[Mapping[Any, Any]], int]:
+        """The rows of ``table`` matching ``where`` on one page (oldest first), and their count."""
         rows = self._read(
-            select(resources)
+            select(table)
             .where(*where)
-            .order_by(resources.c.created_at, resources.c.id)
+            .order_by(table.c.created_at, table.c.id)
             .limit(limit)
             .offset(offset)
         )
-        count = self._read(select(func.count().label("n")).select_from(resources).where(*where))
-        return [resource_from(r) for r in rows], int(count[0]["n"])
+        count = self._read(select(func.count().label("n")).select_from(table).where(*where))
+        return rows, int(count[0]["n"])
 
     def dependents(self, resource_id: str) -> list[ResourceRow]:
         """Every resource made from this one, directly or not (children before grandchildren)."""
@@ -241,15 +249,8 @@ class Store:
                 ``failed``, ``cancelled``); None for all.
         """
         where: list[ColumnElement[bool]] = [] if status is None else [jobs.c.status == status]
-        rows = self._read(
-            select(jobs)
-            .where(*where)
-            .order_by(jobs.c.created_at, jobs.c.id)
-            .limit(limit)
-            .offset(offset)
-        )
-        count = self._read(select(func.count().label("n")).select_from(jobs).where(*where))
-        return [job_from(r) for r in rows], int(count[0]["n"])
+        rows, count = self._page(jobs, where, offset, limit)
+        return [job_from(r) for r in rows], count
 
     def job_counts(self) -> dict[str, int]:
         """Number of jobs per status (every status present, zero if none)."""
