@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 
 from service.main import create_app
 from service.openapi import generate
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import Store
 from tests.service.conftest import (
     ESTIMATOR,
     GAMMA,
@@ -21,6 +21,7 @@ from tests.service.conftest import (
     upload,
     wait_job,
 )
+from tests.service.stores import insert_queued_solve
 
 
 @pytest.fixture(scope="module")
@@ -81,24 +82,8 @@ def test_a_202_points_at_its_job_and_says_when_to_look_again(jobs_client: TestCl
 def test_cancelling_a_waiting_job_points_at_it_and_asks_to_poll(client: TestClient) -> None:
     # A job that waits for a worker: its row exists, nothing runs it.
     store: Store = client.app.state.store  # type: ignore[attr-defined]
-    job = JobRow(
-        id=new_id("job"),
-        kind="solve",
-        target_id=new_id("policy"),
-        created_at=utc_now(),
-        status="queued",
-    )
-    store.insert(
-        ResourceRow(
-            id=job.target_id,
-            kind="policy",
-            created_at=utc_now(),
-            status="processing",
-            parent_id=None,
-            job_id=job.id,
-            request={"model_id": "md_0000000000000000", "solve": {"xi": 0.0, "gamma": GAMMA}},
-        ),
-        job,
+    job = insert_queued_solve(
+        store, request={"model_id": "md_0000000000000000", "solve": {"xi": 0.0, "gamma": GAMMA}}
     )
     waiting = client.get(f"/v1/jobs/{job.id}")
     assert (waiting.json()["status"], waiting.headers["retry-after"]) == ("queued", "1")

@@ -8,8 +8,9 @@ from fastapi.testclient import TestClient
 
 from service.atomic import TEMP_PREFIX
 from service.main import create_app
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import Store, new_id
 from tests.service.conftest import ESTIMATOR, GRID, chain_log, make_settings, upload, wait_job
+from tests.service.stores import insert_queued_solve
 
 
 def test_a_restart_fails_interrupted_jobs_and_keeps_acknowledged_work(tmp_path: Path) -> None:
@@ -28,24 +29,10 @@ def test_a_restart_fails_interrupted_jobs_and_keeps_acknowledged_work(tmp_path: 
     # What a crash mid-solve leaves: a running job, its policy processing, a temp file
     # half-written, and an artifact directory whose row was never committed.
     store = Store(settings.db_path)
-    job = JobRow(
-        id=new_id("job"),
-        kind="solve",
-        target_id=new_id("policy"),
-        created_at=utc_now(),
-        status="queued",
-    )
-    store.insert(
-        ResourceRow(
-            id=job.target_id,
-            kind="policy",
-            created_at=utc_now(),
-            status="processing",
-            parent_id=md["id"],
-            job_id=job.id,
-            request={"model_id": md["id"], "solve": {"xi": 1.0, "gamma": 0.9}},
-        ),
-        job,
+    job = insert_queued_solve(
+        store,
+        parent_id=md["id"],
+        request={"model_id": md["id"], "solve": {"xi": 1.0, "gamma": 0.9}},
     )
     assert store.start_job(job.id)
     partial = tmp_path / "policies" / job.target_id / f"{TEMP_PREFIX}abc-report.json"

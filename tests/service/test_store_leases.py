@@ -6,8 +6,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from service.store import JobRow, ResourceRow, Store, new_id, utc_now
-from tests.service.stores import database
+from service.store import JobRow, Store, utc_now
+from tests.service.stores import database, insert_queued_solve
 
 __all__ = ["database"]
 
@@ -19,25 +19,7 @@ def _node(database: Path | str, node_id: str, lease_seconds: float) -> Store:
 
 
 def _submit(store: Store) -> JobRow:
-    job = JobRow(
-        id=new_id("job"),
-        kind="solve",
-        target_id=new_id("policy"),
-        created_at=utc_now(),
-        status="queued",
-    )
-    store.insert(
-        ResourceRow(
-            id=job.target_id,
-            kind="policy",
-            created_at=utc_now(),
-            status="processing",
-            parent_id=None,
-            job_id=job.id,
-            request={},
-        ),
-        job,
-    )
+    job = insert_queued_solve(store)
     row = store.get_job(job.id)
     assert row is not None
     return row

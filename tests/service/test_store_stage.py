@@ -3,7 +3,8 @@
 import sqlite3
 from pathlib import Path
 
-from service.store import SCHEMA_VERSION, JobRow, ResourceRow, Store, new_id, utc_now
+from service.store import SCHEMA_VERSION, Store
+from tests.service.stores import insert_queued_solve
 
 # A version-1 database, as SigmaQ created it before the stage column.
 _V1 = """
@@ -28,15 +29,7 @@ VALUES ('jb_0000000000000001', 'solve', 'po_0000000000000001', '2026-01-01T00:00
 
 
 def _running_job(store: Store) -> str:
-    job = JobRow(
-        id=new_id("job"), kind="solve", target_id=new_id("policy"), created_at=utc_now(),
-        status="queued",
-    )  # fmt: skip
-    resource = ResourceRow(
-        id=job.target_id, kind="policy", created_at=job.created_at, status="processing",
-        parent_id=None, job_id=job.id, request={},
-    )  # fmt: skip
-    store.insert(resource, job)
+    job = insert_queued_solve(store)
     assert store.start_job(job.id)
     return job.id
 
