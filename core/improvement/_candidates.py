@@ -12,6 +12,8 @@ budget ε per cell instead; a smaller ε stays closer (``ε = 0`` is π_b).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,7 +21,7 @@ from core import Estimate
 from core.improvement._adjoint import policy_q
 from core.improvement.soft_spibb import approx_soft_spibb_step
 
-__all__ = ["constrained_greedy", "soft_spibb_policy", "spibb_policy"]
+__all__ = ["constrained_greedy", "constrained_iteration", "soft_spibb_policy", "spibb_policy"]
 
 _MAX_ITERATIONS = 200
 _Q_TOL = 1e-9
@@ -78,10 +80,24 @@ def spibb_policy(
         Shape ``(S, A)``; the constrained policy-iteration fixed point (or the last iterate
         after ``_MAX_ITERATIONS`` evaluations, which a stochastic tie can cause).
     """
+    return constrained_iteration(
+        lambda policy: policy_q(estimate, policy, gamma=gamma), behaviour, bootstrapped
+    )
+
+
+def constrained_iteration(
+    q_of: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    behaviour: NDArray[np.float64],
+    bootstrapped: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """Π≤b-SPIBB policy iteration from π_b, evaluating with ``q_of`` (policy → Q, ``(S, A)``).
+
+    Returns:
+        Shape ``(S, A)``; the fixed point, or the last iterate after ``_MAX_ITERATIONS``.
+    """
     policy = behaviour
     for _ in range(_MAX_ITERATIONS):
-        q = policy_q(estimate, policy, gamma=gamma)
-        new = constrained_greedy(q, behaviour, bootstrapped)
+        new = constrained_greedy(q_of(policy), behaviour, bootstrapped)
         if np.array_equal(new, policy):
             break
         policy = new

@@ -17,11 +17,9 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from core import Estimate
-from core.improvement._candidates import constrained_greedy
+from core.improvement._candidates import constrained_iteration
 
 __all__ = ["pessimistic_q", "pessimistic_spibb_policy"]
-
-_MAX_ITERATIONS = 200
 
 
 def pessimistic_q(
@@ -77,11 +75,8 @@ def pessimistic_spibb_policy(
     Returns:
         Shape ``(S, A)``; the constrained fixed point (or the last iterate).
     """
-    policy = behaviour
-    for _ in range(_MAX_ITERATIONS):
-        q = pessimistic_q(estimate, policy, mass, worst, gamma=gamma)
-        new = constrained_greedy(q, behaviour, bootstrapped)
-        if np.array_equal(new, policy):
-            break
-        policy = new
-    return policy
+    return constrained_iteration(
+        lambda policy: pessimistic_q(estimate, policy, mass, worst, gamma=gamma),
+        behaviour,
+        bootstrapped,
+    )
