@@ -148,6 +148,7 @@ def start_server(
     log_path: Path,
     env: Mapping[str, str] | None = None,
     attempts: int = 3,
+    start_timeout: float = START_TIMEOUT_S,
 ) -> Server:
     """Start ``sigmaq serve`` on a free loopback port and wait until ``/healthz`` answers 200.
 
@@ -156,6 +157,7 @@ def start_server(
         log_path: File the server's stdout/stderr are appended to.
         env: Extra ``SIGMAQ_`` settings for the process.
         attempts: Ports to try, in case another process took the free port first.
+        start_timeout: Seconds each attempt may take to answer ``/healthz``.
 
     Returns:
         The running server.
@@ -185,7 +187,7 @@ def start_server(
             )
         server = Server(process=process, port=port, data_dir=data_dir, log_path=log_path)
         try:
-            _wait_healthy(server)
+            _wait_healthy(server, start_timeout)
         except RuntimeError as err:
             server.stop()
             failures.append(str(err))
@@ -195,8 +197,8 @@ def start_server(
     raise RuntimeError(msg)
 
 
-def _wait_healthy(server: Server) -> None:
-    deadline = time.monotonic() + START_TIMEOUT_S
+def _wait_healthy(server: Server, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         code = server.process.poll()
         if code is not None:
@@ -210,7 +212,7 @@ def _wait_healthy(server: Server) -> None:
         if response.status_code == 200:
             return
         time.sleep(0.05)
-    msg = f"/healthz did not answer 200 within {START_TIMEOUT_S} s"
+    msg = f"/healthz did not answer 200 within {timeout} s"
     raise RuntimeError(msg)
 
 

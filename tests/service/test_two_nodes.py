@@ -39,7 +39,8 @@ HEARTBEAT_S = 0.5
 SLACK_S = 3.0
 
 
-def _env(database_url: str, node_id: str, tmp: Path) -> dict[str, str]:
+def node_env(database_url: str, node_id: str, tmp: Path) -> dict[str, str]:
+    """The settings of one node on ``database_url`` with this test's short lease."""
     tmp.mkdir(exist_ok=True)
     return {
         "SIGMAQ_DATABASE_URL": database_url,
@@ -51,7 +52,8 @@ def _env(database_url: str, node_id: str, tmp: Path) -> dict[str, str]:
     }
 
 
-def _act(client: httpx.Client, policy_id: str, states: list[list[float]]) -> Any:
+def act(client: httpx.Client, policy_id: str, states: list[list[float]]) -> Any:
+    """``act`` on ``states`` through ``client``; the answer's JSON."""
     response = client.post(f"/v1/policies/{policy_id}/act", json={"states": states})
     assert response.status_code == 200, response.text
     return response.json()
@@ -64,8 +66,8 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
     tmp_path: Path, postgres_url: str
 ) -> None:
     data_dir = tmp_path / "data"
-    env_a = _env(postgres_url, "nd_a", tmp_path / "tmp_a")
-    env_b = _env(postgres_url, "nd_b", tmp_path / "tmp_b")
+    env_a = node_env(postgres_url, "nd_a", tmp_path / "tmp_a")
+    env_b = node_env(postgres_url, "nd_b", tmp_path / "tmp_b")
     with (
         running_server(data_dir, log_path=tmp_path / "a.log", env=env_a) as a,
         running_server(data_dir, log_path=tmp_path / "b.log", env=env_b) as b,
@@ -78,8 +80,8 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
         accepted = post_solve(on_b, model_id, **spec["solve"])
         assert wait_job(on_a, accepted["job_id"])["status"] == "succeeded"
         states = [[1.0], [2.0], [2.0]]
-        acted = _act(on_a, accepted["id"], states)
-        assert acted == _act(on_b, accepted["id"], states)
+        acted = act(on_a, accepted["id"], states)
+        assert acted == act(on_b, accepted["id"], states)
         assert acted["count"] == 3
         before = snapshot(on_a, dataset["id"], model_id, accepted["id"])
         assert snapshot(on_b, dataset["id"], model_id, accepted["id"]) == before
@@ -121,7 +123,7 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
         assert detail in policy.json()["detail"]
 
         assert snapshot(on_b, dataset["id"], model_id, accepted["id"]) == before
-        assert _act(on_b, accepted["id"], states) == acted
+        assert act(on_b, accepted["id"], states) == acted
         listed = on_b.get("/v1/datasets").json()["data"]
         assert [d["id"] for d in listed] == [dataset["id"], slow_dataset["id"]]
         quick = post_solve(on_b, slow_model, xi=0.0, gamma=0.9, method="diagonal")
