@@ -19,7 +19,8 @@
 #     docker run -p 127.0.0.1:8000:8000 -e SIGMAQ_API_KEYS=change-me -v sigmaq-data:/data sigmaq
 #
 # Every other setting is a SIGMAQ_ environment variable too (service/settings.py); the CMD
-# flags below override the matching variables.
+# flags below override the matching variables. The same image runs a Dask scheduler or worker
+# with `--entrypoint dask` (docker/compose.cluster.yaml).
 
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
@@ -46,8 +47,10 @@ RUN python3 -m venv /opt/sigmaq \
         -regex '.*/site-packages/\(numpy\|scipy\|pandas\|pyarrow\)/.*' -exec rm -rf {} + \
     && /opt/sigmaq/bin/python -m compileall -q -j 0 /opt/sigmaq/lib > /dev/null
 
-# Then SigmaQ: its wheel from docker/wheelhouse/sigmaq, or, with no wheelhouse, the sources
-# with every dependency from the package index.
+# Then SigmaQ with its `dask` extra, so that the one image runs the API nodes and the Dask
+# scheduler and workers of docker/compose.cluster.yaml (they must run the same code): its
+# wheel from docker/wheelhouse/sigmaq, or, with no wheelhouse, the sources with every
+# dependency from the package index.
 WORKDIR /tmp/sigmaq-src
 COPY pyproject.toml README.md ./
 COPY core ./core
@@ -55,14 +58,15 @@ COPY service ./service
 COPY docker/wheelhouse/sigmaq /tmp/sigmaq-wheel
 RUN set -- /tmp/sigmaq-wheel/sigmaq-*.whl \
     && if [ -e "$1" ]; then \
-        /opt/sigmaq/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels "$1"; \
+        /opt/sigmaq/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels "$1[dask]"; \
     else \
-        /opt/sigmaq/bin/pip install --no-cache-dir .; \
+        /opt/sigmaq/bin/pip install --no-cache-dir '.[dask]'; \
     fi \
     && find /opt/sigmaq/lib -depth -type d -name tests \
         -regex '.*/site-packages/\(numpy\|scipy\|pandas\|pyarrow\)/.*' -exec rm -rf {} + \
     && /opt/sigmaq/bin/pip uninstall --yes --quiet pip \
-    && /opt/sigmaq/bin/sigmaq --help > /dev/null
+    && /opt/sigmaq/bin/sigmaq --help > /dev/null \
+    && /opt/sigmaq/bin/dask worker --help > /dev/null
 
 FROM ${BASE_IMAGE}
 

@@ -24,6 +24,8 @@ RUN chmod 0755 /usr/local/bin/sigmaq-postgres \
     && chmod 0700 "$PGDATA"
 
 VOLUME ["/var/lib/postgresql/data"]
+# By name: Debian's package allocates the uid when the base is debootstrapped.
+# hadolint ignore=DL3066
 USER postgres
 EXPOSE 5432
 

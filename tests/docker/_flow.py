@@ -68,8 +68,13 @@ def _created(client: httpx.Client, created: dict[str, Any], path: str) -> dict[s
     return _ok(client.get(f"{path}/{created['id']}"))
 
 
-def run_table1(client: httpx.Client) -> Table1:
-    """Upload the Table 1 log, fit, solve at ξ = 1 (polling the job), read the table and act."""
+def run_table1(client: httpx.Client, other: httpx.Client | None = None) -> Table1:
+    """Upload the Table 1 log, fit, solve at ξ = 1 (polling the job), read the table and act.
+
+    The upload, the reads and ``act`` go through ``client``; the fit and the solve through
+    ``other`` when given (a second API node of the same deployment).
+    """
+    second = client if other is None else other
     spec = json.loads((EXAMPLES / "table1.json").read_text())
     log = EXAMPLES / "table1.csv"
     with log.open("rb") as fh:
@@ -80,15 +85,15 @@ def run_table1(client: httpx.Client) -> Table1:
         )
     dataset = _created(client, _ok(response, 201, 202), "/v1/datasets")
     assert dataset["summary"]["transitions"] == 10
-    response = client.post(
+    response = second.post(
         "/v1/models",
         json={"dataset_id": dataset["id"], "grid": spec["grid"], "estimator": spec["estimator"]},
     )
-    model = _created(client, _ok(response, 201, 202), "/v1/models")
+    model = _created(second, _ok(response, 201, 202), "/v1/models")
     assert (model["summary"]["cells"], model["summary"]["actions"]) == (2, 2)
-    response = client.post("/v1/policies", json={"model_id": model["id"], **spec["solve"]})
+    response = second.post("/v1/policies", json={"model_id": model["id"], **spec["solve"]})
     accepted = _ok(response, 202)
-    _wait_job(client, accepted["job_id"])
+    _wait_job(second, accepted["job_id"])
     return read_table1(client, dataset["id"], model["id"], accepted["id"])
 
 

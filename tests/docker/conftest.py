@@ -1,8 +1,9 @@
-"""The image under test, built once per session by ``docker/build.sh`` (the supported path).
+"""The images under test, built once per session by ``docker/build.sh`` (the supported path).
 
-The build uses the debootstrapped base ``sigmaq-base:local``, made on first use and kept
-between runs (``docker rmi sigmaq-base:local`` makes the next run cold again). The image and
-whatever untagged images its build left behind are removed at the end of the session.
+The builds use the debootstrapped bases ``sigmaq-base:local`` and, for the cluster's
+PostgreSQL, ``sigmaq-postgres-base:local``, made on first use and kept between runs
+(``docker rmi`` them to make the next run cold again). The images and whatever untagged
+images their builds left behind are removed at the end of the session.
 """
 
 from __future__ import annotations
@@ -20,35 +21,46 @@ from tests.docker._engine import dangling_images, require_engine, run
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 BASE_IMAGE = "sigmaq-base:local"
+POSTGRES_BASE_IMAGE = "sigmaq-postgres-base:local"
 # A cold build (debootstrap, every wheel from the index, the image) took about 5 minutes on
 # 2 shared cores; the bound is generous.
 BUILD_TIMEOUT_S = 1200.0
 
 
-def _base_missing_and_unbuildable() -> str | None:
-    if run(["docker", "image", "inspect", BASE_IMAGE], check=False).returncode == 0:
+def _base_missing_and_unbuildable(base: str) -> str | None:
+    if run(["docker", "image", "inspect", base], check=False).returncode == 0:
         return None
     if shutil.which("debootstrap") is None:
-        return f"{BASE_IMAGE} is missing and debootstrap is not installed to make it"
+        return f"{base} is missing and debootstrap is not installed to make it"
     if os.geteuid() != 0:
-        return f"{BASE_IMAGE} is missing and debootstrap needs root to make it"
+        return f"{base} is missing and debootstrap needs root to make it"
     return None
 
 
 @pytest.fixture(scope="session")
 def image() -> Iterator[str]:
     """The tag of a freshly built SigmaQ image."""
+    yield from _built(BASE_IMAGE, "sigmaq-test")
+
+
+@pytest.fixture(scope="session")
+def postgres_image() -> Iterator[str]:
+    """The tag of a freshly built PostgreSQL image (docker/postgres, Debian's package)."""
+    yield from _built(POSTGRES_BASE_IMAGE, "sigmaq-postgres-test", "--postgres")
+
+
+def _built(base: str, name: str, *options: str) -> Iterator[str]:
     require_engine()
-    reason = _base_missing_and_unbuildable()
+    reason = _base_missing_and_unbuildable(base)
     if reason is not None:
         if os.environ.get("CI") == "true":
             pytest.fail(f"{reason}; CI=true requires the Docker tests to run")
         pytest.skip(reason)
-    tag = f"sigmaq-test:{uuid.uuid4().hex[:12]}"
+    tag = f"{name}:{uuid.uuid4().hex[:12]}"
     before = dangling_images()
     try:
         result = subprocess.run(
-            [str(REPO_ROOT / "docker" / "build.sh"), tag],
+            [str(REPO_ROOT / "docker" / "build.sh"), *options, tag],
             cwd=REPO_ROOT,
             capture_output=True,
             text=True,
