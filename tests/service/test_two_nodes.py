@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +21,7 @@ import httpx
 import pytest
 
 from service.store import Store
-from tests.service._server import running_server
+from tests.service._server import Server, start_server
 from tests.service.test_crash import (
     ESTIMATOR,
     EXAMPLES,
@@ -37,6 +40,44 @@ LEASE_S = 3.0
 HEARTBEAT_S = 0.5
 # What the bound does not cover: polling, and a loaded machine's scheduling delays.
 SLACK_S = 3.0
+# A node's start imports numpy, scipy, pandas and pyarrow (and distributed with the dask
+# executor): 27 s were seen on this machine under a load average of 11, against the 30 s
+# that tests/service/_server.py allows by default.
+NODE_START_TIMEOUT_S = 90.0
+
+
+@contextmanager
+def two_nodes(
+    data_dir: Path, envs: dict[str, dict[str, str]], logs: Path
+) -> Iterator[list[Server]]:
+    """Start one node per ``envs`` item at once (their imports overlap); stop them all."""
+    with ExitStack() as stack, ThreadPoolExecutor(len(envs)) as pool:
+        futures = [
+            pool.submit(
+                start_server,
+                data_dir,
+                log_path=logs / f"{name}.log",
+                env=env,
+                start_timeout=NODE_START_TIMEOUT_S,
+            )
+            for name, env in envs.items()
+        ]
+        servers = []
+        for future in futures:
+            # Every started node is stopped, even when another failed to start.
+            if future.exception() is None:
+                servers.append(stack.enter_context(_stopping(future.result())))
+        for future in futures:
+            future.result()
+        yield servers
+
+
+@contextmanager
+def _stopping(server: Server) -> Iterator[Server]:
+    try:
+        yield server
+    finally:
+        server.stop()
 
 
 def node_env(database_url: str, node_id: str, tmp: Path) -> dict[str, str]:
@@ -66,11 +107,12 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
     tmp_path: Path, postgres_url: str
 ) -> None:
     data_dir = tmp_path / "data"
-    env_a = node_env(postgres_url, "nd_a", tmp_path / "tmp_a")
-    env_b = node_env(postgres_url, "nd_b", tmp_path / "tmp_b")
+    envs = {
+        "a": node_env(postgres_url, "nd_a", tmp_path / "tmp_a"),
+        "b": node_env(postgres_url, "nd_b", tmp_path / "tmp_b"),
+    }
     with (
-        running_server(data_dir, log_path=tmp_path / "a.log", env=env_a) as a,
-        running_server(data_dir, log_path=tmp_path / "b.log", env=env_b) as b,
+        two_nodes(data_dir, envs, tmp_path) as (a, b),
         a.client() as on_a,
         b.client() as on_b,
     ):

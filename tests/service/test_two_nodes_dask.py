@@ -16,9 +16,6 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
-from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +25,6 @@ from distributed import Client, get_task_stream
 
 from service.store import Store
 from tests.service._dask_cluster import START_TIMEOUT_S, dask_cluster
-from tests.service._server import Server, start_server
 from tests.service.test_crash import (
     ESTIMATOR,
     EXAMPLES,
@@ -40,45 +36,14 @@ from tests.service.test_crash import (
     until,
     wait_job,
 )
-from tests.service.test_two_nodes import HEARTBEAT_S, LEASE_S, SLACK_S, act, node_env
-
-# A node's start imports numpy, scipy, pandas, pyarrow and distributed: 27 s were seen on
-# this machine under a load average of 11, against 30 s allowed by default.
-NODE_START_TIMEOUT_S = 90.0
-
-
-@contextmanager
-def _two_nodes(
-    data_dir: Path, envs: dict[str, dict[str, str]], logs: Path
-) -> Iterator[list[Server]]:
-    """Start one node per ``envs`` item at once (their imports overlap); stop them all."""
-    with ExitStack() as stack, ThreadPoolExecutor(len(envs)) as pool:
-        futures = [
-            pool.submit(
-                start_server,
-                data_dir,
-                log_path=logs / f"{name}.log",
-                env=env,
-                start_timeout=NODE_START_TIMEOUT_S,
-            )
-            for name, env in envs.items()
-        ]
-        servers = []
-        for future in futures:
-            # Every started node is stopped, even when another failed to start.
-            if future.exception() is None:
-                servers.append(stack.enter_context(_stopping(future.result())))
-        for future in futures:
-            future.result()
-        yield servers
-
-
-@contextmanager
-def _stopping(server: Server) -> Iterator[Server]:
-    try:
-        yield server
-    finally:
-        server.stop()
+from tests.service.test_two_nodes import (
+    HEARTBEAT_S,
+    LEASE_S,
+    SLACK_S,
+    act,
+    node_env,
+    two_nodes,
+)
 
 
 def _created(client: httpx.Client, response: httpx.Response, path: str) -> dict[str, Any]:
@@ -114,9 +79,10 @@ def _executing(dask: Client, worker: str) -> int:
     return counts[worker]
 
 
-# Three server-like starts (scheduler, workers, nodes), four small jobs, and the kill; ~60 s
-# on a loaded 2-core machine, most of it the workers' first imports.
-@pytest.mark.timeout(120)
+# The scheduler, two workers and two nodes start, four small jobs and the slow one run, then
+# the kill: 98 s and 117 s under load averages of 10 and 12 on this 2-core machine (most of it
+# the processes' imports), so the bound is 180 s rather than 120 s.
+@pytest.mark.timeout(180)
 def test_two_nodes_on_one_dask_cluster_share_the_work_and_a_killed_nodes_job_ends(
     tmp_path: Path, postgres_url: str
 ) -> None:
@@ -134,7 +100,7 @@ def test_two_nodes_on_one_dask_cluster_share_the_work_and_a_killed_nodes_job_end
             "b": node_env(postgres_url, "nd_b", tmp_path / "tmp_b") | on_cluster,
         }
         with (
-            _two_nodes(data_dir, envs, tmp_path) as (a, b),
+            two_nodes(data_dir, envs, tmp_path) as (a, b),
             a.client() as on_a,
             b.client() as on_b,
         ):
