@@ -85,6 +85,8 @@ RUN groupadd --system --gid 10001 sigmaq \
     && chown 10001:10001 /data
 
 COPY --from=install /opt/sigmaq /opt/sigmaq
+# Dask reads its configuration from the environment's etc/dask (docker/dask.yaml says why).
+COPY docker/dask.yaml /opt/sigmaq/etc/dask/sigmaq.yaml
 
 # Metadata (SQLite, WAL) and artifacts live here; mount a named volume so that a restart or
 # an image upgrade keeps every acknowledged dataset, model and policy.

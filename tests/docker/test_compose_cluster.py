@@ -76,6 +76,18 @@ def test_the_cluster_file_refuses_to_start_without_keys_or_database_password() -
         assert f"set {missing}" in result.stdout + result.stderr
 
 
+def test_the_images_dask_reads_the_worker_configuration(image: str) -> None:
+    # docker/dask.yaml, as service.dask_worker.WORKER_CONFIG sets it for the tests' clusters.
+    probe = (
+        "import dask.config, distributed; print(dask.config.get('distributed.worker.profile."
+        "enabled'), dask.config.get('distributed.nanny.pre-spawn-environ'))"
+    )
+    result = run(["docker", "run", "--rm", "--entrypoint", "python", image, "-c", probe])
+    enabled, environ = result.stdout.strip().split(" ", 1)
+    assert enabled == "False"
+    assert "'MALLOC_TRIM_THRESHOLD_': None" in environ, environ
+
+
 @dataclass
 class Cluster:
     """A started cluster project: its compose command, environment and the two nodes."""
