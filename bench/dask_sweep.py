@@ -26,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import dask
 import numpy as np
 from distributed import Client, LocalCluster
 
@@ -36,6 +37,7 @@ from core.solvers import SolveResult
 from core.spec import SolveSpec
 from core.sweep import solve_xi
 from service.dask_sweep import DaskSweep
+from service.dask_worker import WORKER_CONFIG
 
 GAMMA = 0.95
 
@@ -95,6 +97,7 @@ def main() -> None:
     nit = [r.nit for r in local]
     print(f"# outer iterations per xi: {nit}")
 
+    dask.config.set(WORKER_CONFIG)
     for workers in (1, 2):
         with (
             LocalCluster(

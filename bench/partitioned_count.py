@@ -126,8 +126,9 @@ def run_dask(
     import dask
     from dask.distributed import Client, LocalCluster
 
-    # The statistical profiler samples the task thread's stack every 10 ms (GIL time).
-    dask.config.set({"distributed.worker.profile.enabled": False})
+    from service.dask_worker import WORKER_CONFIG
+
+    dask.config.set(WORKER_CONFIG)
     t0 = time.perf_counter()
     with (
         LocalCluster(

@@ -21,9 +21,22 @@ from service.leftovers import discard_failed
 from service.store import Store
 from service.worker import run_job
 
-__all__ = ["limit_ingest_here", "run_dask_job", "worker_died"]
+__all__ = ["WORKER_CONFIG", "limit_ingest_here", "run_dask_job", "worker_died"]
 
 logger = logging.getLogger("sigmaq.service")
+
+WORKER_CONFIG: dict[str, Any] = {
+    # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, and an explicit trim threshold
+    # also freezes glibc's mmap threshold, so every large numpy temporary is mapped and
+    # unmapped again: a partition count took 1.5x the CPU in a worker (bench/README.md,
+    # "Partitioned counting"). None keeps the variable out of the workers' environment.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # The statistical profiler samples each task thread's stack every 10 ms.
+    "distributed.worker.profile.enabled": False,
+}
+"""Dask configuration for the workers of a SigmaQ cluster (``dask.config.set(WORKER_CONFIG)``
+before starting a LocalCluster; the README gives the same as a configuration file for
+``dask worker``)."""
 
 
 def worker_died(job_id: str, cause: str) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import dask
 import numpy as np
 import pytest
 from distributed import Client, LocalCluster, get_task_stream
@@ -26,7 +27,7 @@ from core.pipeline import solve_model
 from core.spec import parse_spec
 from service.cli import main
 from service.dask_sweep import DaskSweep
-from service.dask_worker import limit_ingest_here
+from service.dask_worker import WORKER_CONFIG, limit_ingest_here
 from service.ingest_limits import ingest_limits
 from service.main import create_app
 from tests.service.conftest import (
@@ -45,10 +46,22 @@ SIDE = 14
 
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[LocalCluster]:
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-    ) as local:
+    with (
+        dask.config.set(WORKER_CONFIG),
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+        ) as local,
+    ):
         yield local
+
+
+def _trim_threshold() -> str | None:
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def test_worker_config_keeps_dask_malloc_trim_out_of_workers(dask_client: Client) -> None:
+    # Dask's default would set it (65536) and with it freeze glibc's mmap threshold.
+    assert set(dask_client.run(_trim_threshold).values()) == {None}
 
 
 @pytest.fixture(scope="module")
