@@ -43,7 +43,7 @@ from core.spec import (
 from core.stages import CHECK, EVALUATE, FIT, READ, StageCallback, fit_stages, solve_stage
 from core.sweep import SweepMap, solve_xi
 
-__all__ = ["FittedModel", "PolicyLookup", "act", "fit_model", "run", "solve_model"]
+__all__ = ["FittedModel", "PolicyLookup", "act", "fit_log", "fit_model", "run", "solve_model"]
 
 SolveProgress = Callable[[float, int, float], None]
 
@@ -263,6 +263,31 @@ def run(
     Returns:
         The report.
     """
+    model = fit_log(
+        log_path,
+        spec,
+        fit_progress=fit_progress,
+        stage=stage,
+        chunk_rows=chunk_rows,
+        holdout=holdout,
+        seed=seed,
+        max_cells=max_cells,
+    )
+    return solve_model(model, spec.solve, progress=solve_progress, stage=stage, sweep=sweep)
+
+
+def fit_log(
+    log_path: str | Path,
+    spec: PipelineSpec,
+    *,
+    fit_progress: FitProgress | None = None,
+    stage: StageCallback | None = None,
+    chunk_rows: int = 500_000,
+    holdout: float = 0.0,
+    seed: int = 0,
+    max_cells: int = DEFAULT_MAX_CELLS,
+) -> FittedModel:
+    """Read a log file and fit the model: :func:`run` without the solve (same arguments)."""
     from core.logs import read_log
 
     def source() -> Iterator[pd.DataFrame]:
@@ -270,7 +295,7 @@ def run(
 
     if stage is not None:
         stage(READ)
-    model = fit_model(
+    return fit_model(
         source,
         spec.log,
         spec.grid,
@@ -280,7 +305,6 @@ def run(
         seed=seed,
         max_cells=max_cells,
     )
-    return solve_model(model, spec.solve, progress=solve_progress, stage=stage, sweep=sweep)
 
 
 def _start(

@@ -1,4 +1,4 @@
-"""The ``sigmaq`` command line: ``solve``, ``report`` (as HTML), ``serve``, ``openapi``.
+"""The ``sigmaq`` command line: ``solve``, ``calibrate``, ``report`` (HTML), ``serve``, ``openapi``.
 
 Exit codes: 0 success; 2 bad input (any :class:`~core.errors.CoreError`, an invalid
 configuration, bad arguments) with a one-line message on stderr and no traceback; 1 an
@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Any, TextIO
 import pydantic
 
 from core.errors import CoreError
+from service.cli_calibrate import add_parser as add_calibrate_parser
+from service.cli_calibrate import calibrate
 from service.pydantic_text import error_message
 
 if TYPE_CHECKING:
@@ -76,6 +78,8 @@ def _parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="solve the ξ values on the Dask cluster of this scheduler (needs the dask extra)",
     )
+
+    add_calibrate_parser(sub)
 
     report = sub.add_parser("report", help="render a report JSON as the HTML review page")
     report.add_argument("report", type=Path, metavar="REPORT", help="a report JSON file")
@@ -250,6 +254,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _solve(args, out, err)
+        if args.command == "calibrate":
+            with _sweep(args.scheduler) as sweep:
+                calibrate(args, out, err, sweep)
+            return EXIT_OK
         if args.command == "report":
             return _report(args)
         if args.command == "serve":

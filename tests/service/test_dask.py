@@ -269,3 +269,16 @@ def test_solve_with_scheduler_writes_the_local_report(
     local_text = (tmp_path / "local.json").read_text()
     assert json.loads(local_text)["solutions"][2]["xi"] == 3.0
     assert (tmp_path / "dask.json").read_text() == local_text
+
+
+def test_calibrate_with_scheduler_prints_the_local_coverage(
+    cluster: LocalCluster, capsys: pytest.CaptureFixture[str]
+) -> None:
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    args = ["calibrate", str(examples / "table1.csv"), "--spec", str(examples / "table1.json")]
+    args += ["--samples", "200", "--xi", "0", "1", "2", "--quiet"]
+    assert main(args) == 0
+    local = capsys.readouterr().out
+    assert main([*args, "--scheduler", cluster.scheduler_address]) == 0
+    assert capsys.readouterr().out == local
+    assert [c["xi"] for c in json.loads(local)["coverage"]] == [0, 1, 2]
