@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from core import table
 from core.counts import TransitionCounts
 from core.fitted import FittedModel
-from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid
+from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid, resolved_spec
 from core.log_pass import Episodes, Holdout, Steps, Tally, tally
 from core.logs import LogStats, read_log
 from core.logs.reader import DEFAULT_CHUNK_ROWS
@@ -251,7 +251,7 @@ def read_partitions(
 def fit_partitions(
     paths: Sequence[str | Path],
     spec: LogSpec,
-    grid: GridSpec,
+    grid: GridSpec | None,
     estimator: EstimatorSpec,
     *,
     mapper: Mapper = map,
@@ -264,7 +264,8 @@ def fit_partitions(
     Args:
         paths: The partitions, in order (episode ids are numbered in this order).
         spec: The log spec, the same for every partition.
-        grid: The grid spec.
+        grid: The grid spec; None for the automatic grid (:mod:`core.grid.auto`), fitted on
+            every partition's rows.
         estimator: The estimator spec.
         mapper: Runs :func:`count_partition` over the paths (``map`` here; a pool or a Dask
             client's map on a cluster). Results must come back in path order.
@@ -289,6 +290,7 @@ def fit_partitions(
     fitted = fit_grid(
         grid,
         lambda: read_partitions(names, spec),
+        state=spec.state,
         action_labels=spec.action_labels,
         max_cells=max_cells,
     )
@@ -297,4 +299,5 @@ def fit_partitions(
     one = functools.partial(count_partition, spec=spec, grid=fitted)
     merged = merge(list(mapper(one, names)), rule)
     merged.counts.require_data()
-    return FittedModel(spec, grid, estimator, fitted, merged, rule)
+    grid_spec = resolved_spec(fitted) if grid is None else grid
+    return FittedModel(spec, grid_spec, estimator, fitted, merged, rule)

@@ -199,6 +199,23 @@ def test_fit_partitions_in_a_process_pool_equals_fit_model_on_one_file(tmp_path)
         np.testing.assert_array_equal(a.points, b.points)
 
 
+def test_fit_partitions_with_the_automatic_grid_equals_fit_model_on_one_file(tmp_path):
+    frame = raw_log()
+    spec = LogSpec(format="csv", **SPEC)
+    whole = write(frame, tmp_path / "all.csv", "csv")
+    paths = [
+        write(part, tmp_path / f"p{i}.csv", "csv")
+        for i, part in enumerate(split_at_episodes(frame, [5, 21]))
+    ]
+    estimator = EstimatorSpec()
+    single = fit_model(lambda: read_log(whole, spec), spec, None, estimator)
+    parted = fit_partitions(paths, spec, None, estimator)
+    assert as_dicts(parted.counts) == as_dicts(single.counts)
+    # The model keeps the grid it chose as an explicit spec, as a single-file fit does.
+    assert parted.grid_spec is not None
+    assert parted.grid_spec == single.grid_spec
+
+
 def test_merge_refuses_nothing():
     with pytest.raises(ValueError, match="at least one partition"):
         merge([])
