@@ -17,6 +17,7 @@ from typing import Any
 
 from sqlalchemy import Connection, or_, select, update
 
+from service.store.parts import end_part
 from service.store.rows import ACTIVE, dumps, utc_now
 from service.store.schema import jobs, resources
 
@@ -64,7 +65,7 @@ def expire(conn: Connection, node_id: str | None, error_for: ErrorFor) -> list[s
 
 
 def fail_jobs(conn: Connection, errors: Mapping[str, dict[str, Any]], *where: Any) -> list[str]:
-    """Fail these unfinished jobs and their resources, each with its error; return the ids."""
+    """Fail these unfinished jobs and their resources or parts, each with its error; the ids."""
     failed = []
     now = utc_now()
     for job_id, error in errors.items():
@@ -81,5 +82,6 @@ def fail_jobs(conn: Connection, errors: Mapping[str, dict[str, Any]], *where: An
             .where(resources.c.job_id == job_id, resources.c.status == "processing")
             .values(status="failed", error=text)
         )
+        end_part(conn, job_id, False, None, error)
         failed.append(job_id)
     return failed

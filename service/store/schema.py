@@ -11,12 +11,23 @@ sort and compare as text on both backends; JSON columns are text, as the API sho
 
 from __future__ import annotations
 
-from sqlalchemy import Column, Double, ForeignKey, Integer, MetaData, Table, Text
+from sqlalchemy import (
+    BigInteger,
+    Column,
+    Double,
+    ForeignKey,
+    Integer,
+    MetaData,
+    PrimaryKeyConstraint,
+    Table,
+    Text,
+)
 
-__all__ = ["SCHEMA_VERSION", "jobs", "metadata", "resources", "schema_version"]
+__all__ = ["SCHEMA_VERSION", "dataset_parts", "jobs", "metadata", "resources", "schema_version"]
 
-SCHEMA_VERSION = 2
-"""1: resources and jobs; 2: a job's ``stage`` and its lease (owner node, heartbeat, expiry)."""
+SCHEMA_VERSION = 3
+"""1: resources and jobs; 2: a job's ``stage`` and its lease (owner node, heartbeat, expiry);
+3: the parts appended to datasets."""
 
 metadata = MetaData()
 
@@ -55,4 +66,18 @@ jobs = Table(
     Column("owner_node", Text),
     Column("heartbeat_at", Text),
     Column("lease_expires_at", Text),
+)
+
+dataset_parts = Table(
+    "dataset_parts",
+    metadata,
+    Column("dataset_id", Text, ForeignKey("resources.id"), nullable=False),
+    Column("number", Integer, nullable=False),
+    Column("job_id", Text, nullable=False, unique=True),
+    Column("created_at", Text, nullable=False),
+    Column("status", Text, nullable=False),
+    Column("size_bytes", BigInteger, nullable=False),
+    Column("summary", Text),
+    Column("error", Text),
+    PrimaryKeyConstraint("dataset_id", "number"),
 )

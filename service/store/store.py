@@ -1,9 +1,10 @@
 """The metadata store: SQLAlchemy Core over SQLite (the default) or PostgreSQL, one interface.
 
-Two tables. ``resources`` holds datasets, models and policies (``kind``), each with the id of
+Three tables. ``resources`` holds datasets, models and policies (``kind``), each with the id of
 the resource it was made from (``parent_id``: a model's dataset, a policy's model) and of the
 job that produces its artifacts. ``jobs`` holds the job rows that workers update with their
 progress, and the lease of the API node that runs each job (:mod:`service.store.leases`).
+``dataset_parts`` holds the parts appended to datasets (:mod:`service.store.parts`).
 
 A :class:`Store` is named by the SQLite file's path or by a database URL, so it can be
 re-created in worker processes from that value alone; the processes share nothing else.
@@ -33,13 +34,15 @@ from sqlalchemy import (
     text,
     update,
 )
+from sqlalchemy.exc import IntegrityError
 
 from service.resources import JobStatus, Kind
-from service.store import leases, migrate
+from service.store import leases, migrate, parts
 from service.store.engine import database_url, engine_for, sqlite_path, sqlite_reader
+from service.store.parts import PartRow
 from service.store.rows import ACTIVE, JobRow, ResourceRow, dumps, job_from, resource_from
 from service.store.rows import utc_now as _now
-from service.store.schema import jobs, resources, schema_version
+from service.store.schema import dataset_parts, jobs, resources, schema_version
 
 __all__ = ["Store"]
 
@@ -58,8 +61,15 @@ _DEPENDENTS = text(
 _GET = select(resources).where(
     resources.c.id == bindparam("id"), resources.c.kind == bindparam("kind")
 )
+_PARTS = (
+    select(dataset_parts)
+    .where(dataset_parts.c.dataset_id == bindparam("dataset_id"))
+    .order_by(dataset_parts.c.number)
+)
 _GET_JOB = select(jobs).where(jobs.c.id == bindparam("id"))
 _VERSION = select(schema_version.c.version)
+# Two appends to one dataset at once race for a number; the loser retries with the next.
+_PART_ATTEMPTS = 5
 _COUNTS = select(jobs.c.status, func.count().label("n")).group_by(jobs.c.status)
 
 
@@ -156,21 +166,67 @@ class Store:
                 )
             )
             if job is not None:
-                lease: dict[str, Any] = {}
-                if self.node_id is not None:
-                    lease = leases.fresh_lease(self.node_id, self.lease_seconds)
-                conn.execute(
-                    jobs.insert().values(
-                        id=job.id,
-                        kind=job.kind,
-                        target_id=job.target_id,
+                self._insert_job(conn, job)
+
+    def _insert_job(self, conn: Connection, job: JobRow) -> None:
+        lease: dict[str, Any] = {}
+        if self.node_id is not None:
+            lease = leases.fresh_lease(self.node_id, self.lease_seconds)
+        conn.execute(
+            jobs.insert().values(
+                id=job.id,
+                kind=job.kind,
+                target_id=job.target_id,
+                created_at=job.created_at,
+                status=job.status,
+                progress=0.0,
+                cancel_requested=0,
+                **lease,
+            )
+        )
+
+    def insert_part(self, job: JobRow, size_bytes: int) -> PartRow:
+        """Insert the next part of dataset ``job.target_id`` and its queued job, atomically.
+
+        The part gets the next free number; two appends racing for one number are serialised
+        by the (dataset, number) key: the loser takes the next number.
+
+        Raises:
+            sqlalchemy.exc.IntegrityError: The dataset no longer exists.
+        """
+        for attempt in range(_PART_ATTEMPTS):
+            try:
+                with self._transaction() as conn:
+                    number = parts.next_number(conn, job.target_id)
+                    row = PartRow(
+                        dataset_id=job.target_id,
+                        number=number,
+                        job_id=job.id,
                         created_at=job.created_at,
-                        status=job.status,
-                        progress=0.0,
-                        cancel_requested=0,
-                        **lease,
+                        status="processing",
+                        size_bytes=size_bytes,
                     )
-                )
+                    conn.execute(
+                        dataset_parts.insert().values(
+                            dataset_id=row.dataset_id,
+                            number=row.number,
+                            job_id=row.job_id,
+                            created_at=row.created_at,
+                            status=row.status,
+                            size_bytes=row.size_bytes,
+                        )
+                    )
+                    self._insert_job(conn, job)
+                return row
+            except IntegrityError:
+                if attempt + 1 == _PART_ATTEMPTS or self.get("dataset", job.target_id) is None:
+                    raise
+        raise AssertionError  # unreachable: the loop returns or raises
+
+    def list_parts(self, dataset_id: str) -> list[PartRow]:
+        """The parts appended to a dataset, by number."""
+        rows = self._read(_PARTS, {"dataset_id": dataset_id})
+        return [parts.part_from(r) for r in rows]
 
     def get(self, kind: Kind, resource_id: str) -> ResourceRow | None:
         """The resource of this kind and id, or None."""
@@ -224,6 +280,7 @@ class Store:
                 conn.exec_driver_sql("PRAGMA defer_foreign_keys = ON")
             else:
                 conn.exec_driver_sql("SET CONSTRAINTS ALL DEFERRED")
+            conn.execute(dataset_parts.delete().where(dataset_parts.c.dataset_id.in_(resource_ids)))
             conn.execute(resources.delete().where(resources.c.id.in_(resource_ids)))
 
     def all_ids(self) -> set[str]:
@@ -335,6 +392,7 @@ class Store:
                     error=dumps(error),
                 )
             )
+            parts.end_part(conn, job_id, status == "succeeded", summary, error)
         return True
 
     def request_cancel(self, job_id: str) -> JobRow | None:

@@ -75,7 +75,7 @@ def test_without_configured_keys_no_key_is_needed(client: TestClient) -> None:
 def test_healthz_reports_the_schema_version(client: TestClient) -> None:
     assert client.get("/healthz").json() == {"status": "ok", "schema_version": SCHEMA_VERSION}
 
-    assert client.get("/healthz").json() == {"status": "ok", "schema_version": 2}
+    assert client.get("/healthz").json() == {"status": "ok", "schema_version": 3}
 
 
 def test_metrics_count_requests_by_route_and_report_jobs(client: TestClient) -> None:

@@ -48,7 +48,7 @@ def test_ids_are_random_and_carry_their_kind() -> None:
 def test_the_schema_is_created_with_its_version_and_initialize_is_idempotent(
     store: Store,
 ) -> None:
-    assert SCHEMA_VERSION == 2
+    assert SCHEMA_VERSION == 3
     assert store.schema_version() == SCHEMA_VERSION
     store.initialize()
     assert store.schema_version() == SCHEMA_VERSION

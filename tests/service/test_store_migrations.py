@@ -1,4 +1,4 @@
-"""Schema migrations (Alembic): from empty, from revision 1, from the pre-Alembic SQLite file."""
+"""Schema migrations (Alembic): from empty, from revisions 1 and 2, from the pre-Alembic file."""
 
 from __future__ import annotations
 
@@ -72,11 +72,11 @@ def _columns_and_revision(target: Path | str) -> tuple[set[str], set[str], str]:
 def test_an_empty_database_gets_every_revision(database: Path | str) -> None:
     store = Store(database)
     store.initialize()
-    assert store.schema_version() == SCHEMA_VERSION == 2
+    assert store.schema_version() == SCHEMA_VERSION == 3
     columns, indexes, revision = _columns_and_revision(database)
     assert columns >= JOB_COLUMNS_V2 | {"id", "status", "progress", "cancel_requested"}
     assert indexes >= {"jobs_created", "jobs_owner", "jobs_status"}
-    assert revision == "0002"
+    assert revision == "0003"
 
 
 def test_a_version_1_sqlite_file_is_upgraded_in_place_and_keeps_its_rows(tmp_path: Path) -> None:
@@ -99,10 +99,10 @@ def test_a_version_1_sqlite_file_is_upgraded_in_place_and_keeps_its_rows(tmp_pat
     conn.close()
     store = Store(path)
     store.initialize()
-    assert store.schema_version() == 2
+    assert store.schema_version() == 3
     columns, _, revision = _columns_and_revision(path)
     assert columns >= JOB_COLUMNS_V2
-    assert revision == "0002"
+    assert revision == "0003"
     dataset = store.get("dataset", "ds_00000000000000aa")
     assert dataset is not None
     assert (dataset.status, dataset.request, dataset.created_at) == (
@@ -117,7 +117,7 @@ def test_a_version_1_sqlite_file_is_upgraded_in_place_and_keeps_its_rows(tmp_pat
     # The restart rule still applies to what the old version left running.
     assert store.recover({"detail": "interrupted"}) == ["jb_00000000000000aa"]
     store.initialize()
-    assert store.schema_version() == 2
+    assert store.schema_version() == 3
 
 
 def test_a_database_of_a_newer_schema_version_is_refused_unchanged(database: Path | str) -> None:
@@ -127,7 +127,7 @@ def test_a_database_of_a_newer_schema_version_is_refused_unchanged(database: Pat
     with engine.begin() as conn:
         conn.execute(text("UPDATE schema_version SET version = 99"))
     engine.dispose()
-    msg = f"database {store.name!r} has schema version 99, this SigmaQ expects 2"
+    msg = f"database {store.name!r} has schema version 99, this SigmaQ expects 3"
     with pytest.raises(SchemaMismatch, match=f"^{re.escape(msg)}$"):
         store.initialize()
     assert isinstance(SchemaMismatch(msg), RuntimeError)
@@ -149,8 +149,8 @@ def test_nodes_starting_at_once_migrate_once(database: Path | str) -> None:
     for t in threads:
         t.join(timeout=60)
     assert errors == []
-    assert Store(database).schema_version() == 2
-    assert _columns_and_revision(database)[2] == "0002"
+    assert Store(database).schema_version() == 3
+    assert _columns_and_revision(database)[2] == "0003"
 
 
 def test_a_postgres_password_is_not_in_messages() -> None:
@@ -179,7 +179,7 @@ def test_a_database_at_revision_1_is_upgraded_with_its_rows(database: Path | str
     engine.dispose()
     store = Store(database)
     store.initialize()
-    assert store.schema_version() == 2
+    assert store.schema_version() == 3
     job = store.get_job("jb_00000000000000bb")
     assert job is not None
     assert (job.status, job.residual, job.stage, job.owner_node) == ("queued", 0.1, None, None)

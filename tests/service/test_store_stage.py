@@ -40,8 +40,8 @@ def test_a_version_1_database_is_migrated_and_keeps_its_jobs(tmp_path: Path) -> 
         conn.executescript(_V1)
     store = Store(path)
     store.initialize()
-    assert SCHEMA_VERSION == 2
-    assert store.schema_version() == 2
+    assert SCHEMA_VERSION == 3
+    assert store.schema_version() == 3
     old = store.get_job("jb_0000000000000001")
     assert old is not None
     assert (old.status, old.progress, old.stage) == ("succeeded", 1.0, None)
@@ -50,8 +50,8 @@ def test_a_version_1_database_is_migrated_and_keeps_its_jobs(tmp_path: Path) -> 
     job = store.get_job(job_id)
     assert job is not None
     assert job.stage == "fit"
-    store.initialize()  # a second start finds version 2 and changes nothing
-    assert store.schema_version() == 2
+    store.initialize()  # a second start finds version 3 and changes nothing
+    assert store.schema_version() == 3
 
 
 def test_a_progress_report_without_a_stage_keeps_the_current_one(tmp_path: Path) -> None:
