@@ -24,7 +24,7 @@ from service.settings import Settings
 from service.store import ResourceRow, Store, new_id
 from service.upload import Upload, receive_upload
 
-__all__ = ["accept_dataset", "capped_spec"]
+__all__ = ["accept_dataset", "capped_spec", "log_spec"]
 
 
 def capped_spec(spec: LogSpec, cap: int) -> LogSpec:
@@ -47,7 +47,13 @@ def capped_spec(spec: LogSpec, cap: int) -> LogSpec:
     return spec
 
 
-def _log_spec(upload: Upload, cap: int) -> LogSpec:
+def log_spec(upload: Upload, cap: int) -> LogSpec:
+    """The upload's log spec (its 'spec' part), validated and capped (:func:`capped_spec`).
+
+    Raises:
+        UnprocessableRequest: The form has no 'file' or no 'spec' part.
+        SpecError: The spec is not valid.
+    """
     if not upload.has_file:
         msg = "the form has no 'file' part; send the log as a file part named 'file'"
         raise UnprocessableRequest(msg)
@@ -88,7 +94,7 @@ async def accept_dataset(
     try:
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
-            spec = _log_spec(upload, settings.max_record_bytes)
+            spec = log_spec(upload, settings.max_record_bytes)
         document = DatasetRequest(spec=spec, size_bytes=upload.size)
         if upload.size <= settings.inline_bytes:
             summary = await parser.parse(dataset_id, document)
