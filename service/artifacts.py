@@ -5,6 +5,8 @@ Layout (one directory per resource, named by its random id; client file names ar
     <data_dir>/sigmaq.sqlite3                  metadata (service.store)
     <data_dir>/datasets/<ds_id>/source         the upload, byte for byte
     <data_dir>/datasets/<ds_id>/table.parquet  the canonical transition table
+    <data_dir>/datasets/<ds_id>/parts/<jb_id>/ an appended part (source, table.parquet),
+                                               named by the job that parses it
     <data_dir>/models/<md_id>/arrays.npz       the fitted model's arrays (no pickle)
     <data_dir>/models/<md_id>/metadata.json    the fitted model's metadata
     <data_dir>/policies/<po_id>/report.json    the solve report
@@ -25,6 +27,7 @@ __all__ = [
     "REPORT",
     "SOURCE",
     "TABLE",
+    "part_dir",
     "remove_orphans",
     "resource_dir",
 ]
@@ -36,6 +39,7 @@ METADATA = "metadata.json"
 REPORT = "report.json"
 
 _HEX_ID = re.compile(r"^([a-z]{2})_[0-9a-f]{16}$")
+_JOB_ID = re.compile(r"^jb_[0-9a-f]{16}$")
 
 
 def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
@@ -50,6 +54,18 @@ def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
         msg = f"{kind} id must look like '{spec.prefix}_' + 16 hex digits, got {resource_id!r}"
         raise ValueError(msg)
     return data_dir / spec.plural / resource_id
+
+
+def part_dir(data_dir: Path, dataset_id: str, job_id: str) -> Path:
+    """The directory of the part of dataset ``dataset_id`` that job ``job_id`` parses.
+
+    Raises:
+        ValueError: An id SigmaQ does not make (never a path from a client).
+    """
+    if _JOB_ID.match(job_id) is None:
+        msg = f"job id must look like 'jb_' + 16 hex digits, got {job_id!r}"
+        raise ValueError(msg)
+    return resource_dir(data_dir, "dataset", dataset_id) / "parts" / job_id
 
 
 def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:

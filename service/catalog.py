@@ -134,7 +134,8 @@ def delete_resource(
 
     Without ``cascade`` a resource that others were made from is not deleted: the
     :class:`Conflict` lists the dependents. Jobs still producing a deleted resource are
-    cancelled. The rows go first (one transaction), then the artifact directories; a crash in
+    cancelled, and so are the parses of parts still being appended to a deleted dataset. The rows
+    go first (one transaction), then the artifact directories; a crash in
     between leaves directories without rows, which start-up removes.
     """
     row = require(store, kind, resource_id)
@@ -147,11 +148,12 @@ def delete_resource(
         )
         raise Conflict(msg, dependents=[d.id for d in dependents])
     doomed = [*reversed(dependents), row]
-    for item in doomed:
-        if item.job_id is not None:
-            job = store.get_job(item.job_id)
+    part_jobs = [p.job_id for p in store.list_parts(row.id)] if kind == "dataset" else []
+    for job_id in [*(item.job_id for item in doomed), *part_jobs]:
+        if job_id is not None:
+            job = store.get_job(job_id)
             if job is not None and job.status not in TERMINAL:
-                executor.cancel(item.job_id)
+                executor.cancel(job_id)
     store.delete([item.id for item in doomed])
     for item in doomed:
         shutil.rmtree(resource_dir(data_dir, item.kind, item.id), ignore_errors=True)

@@ -33,7 +33,7 @@ class DaskSweep:
     def __call__(
         self,
         fn: Callable[..., _T],
-        items: Sequence[float],
+        items: Sequence[Any],
         shared: Mapping[str, Any],
         done: Callable[[int, _T], None],
         wait: Callable[[], None],
@@ -85,7 +85,7 @@ class _WorkerSweep:
     def __call__(
         self,
         fn: Callable[..., _T],
-        items: Sequence[float],
+        items: Sequence[Any],
         shared: Mapping[str, Any],
         done: Callable[[int, _T], None],
         wait: Callable[[], None],

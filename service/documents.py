@@ -53,7 +53,10 @@ class ModelRequest(_Document):
         grid: The grid as requested (None: the automatic grid).
         estimator: The estimator as requested.
         log: The dataset's log spec (it names the state keys and the action).
-        dataset_rows: Rows of the dataset's table, for progress.
+        dataset_rows: Rows of the dataset's table (all the parts fitted), for progress.
+        parts: The dataset's partitions the model is fitted on, by number: the first upload
+            is 0, appended parts follow; a registered dataset's files by position. None in
+            models made before parts existed (fitted on the first upload's table).
     """
 
     dataset_id: str
@@ -61,6 +64,7 @@ class ModelRequest(_Document):
     estimator: EstimatorSpec
     log: LogSpec
     dataset_rows: int
+    parts: list[int] | None = None
 
 
 class PolicyRequest(_Document):

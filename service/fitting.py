@@ -14,6 +14,7 @@ from service.artifacts import resource_dir
 from service.documents import DatasetRequest, ModelRequest
 from service.executor import JobExecutor
 from service.job_context import WorkerContext
+from service.partitioned_fit import fitted_parts
 from service.schemas import ModelCreate
 from service.settings import Settings
 from service.store import ResourceRow, Store, new_id
@@ -58,13 +59,14 @@ async def accept_model(
     log = DatasetRequest.read(dataset.request).spec
     if body.grid is not None:
         check_grid(body.grid, log, settings.max_cells)
-    rows = int((dataset.summary or {}).get("rows", 0))
+    numbers, rows = fitted_parts(store, dataset)
     document = ModelRequest(
         dataset_id=dataset.id,
         grid=body.grid,
         estimator=body.estimator,
         log=log,
         dataset_rows=rows,
+        parts=numbers,
     )
     model_id = new_id("model")
     if rows > settings.inline_rows:

@@ -88,6 +88,11 @@ class ProgressReporter:
         self._iteration: int | None = None
         self._residual: float | None = None
 
+    @property
+    def job_id(self) -> str:
+        """The job reported on."""
+        return self._job_id
+
     def __call__(
         self, fraction: float, iteration: int | None = None, residual: float | None = None
     ) -> None:

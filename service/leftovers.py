@@ -4,7 +4,8 @@ A failed resource is never served: only its row and the job's error stay, so tha
 can read why it failed. Its artifacts go:
 
 * a dataset whose parse failed or was cancelled loses its upload (``source``) and any partial
-  table, unless ``SIGMAQ_KEEP_FAILED_UPLOADS`` keeps the upload for diagnosis;
+  table, unless ``SIGMAQ_KEEP_FAILED_UPLOADS`` keeps the upload for diagnosis; an appended
+  part that failed loses the same from its own directory, and the dataset keeps the rest;
 * a model or a policy loses its directory (a report written just before a cancellation or a
   late failure is not a result anyone asked for).
 
@@ -18,17 +19,23 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from service.artifacts import SOURCE, resource_dir
+from service.artifacts import SOURCE, part_dir, resource_dir
 from service.resources import TARGET_KIND
-from service.store import Store
+from service.store import JobRow, Store
 
 __all__ = ["discard_failed", "discard_interrupted"]
 
 
-def discard_failed(data_dir: Path, job_kind: str, target_id: str, *, keep_upload: bool) -> None:
-    """Remove the artifacts of the target of a job that failed or was cancelled."""
-    kind = TARGET_KIND[job_kind]
-    directory = resource_dir(data_dir, kind, target_id)
+def discard_failed(data_dir: Path, job: JobRow, *, keep_upload: bool) -> None:
+    """Remove the artifacts of the target of a job that failed or was cancelled.
+
+    A failed ``append`` job loses only its part's directory: the dataset keeps its other parts.
+    """
+    kind = TARGET_KIND[job.kind]
+    if job.kind == "append":
+        directory = part_dir(data_dir, job.target_id, job.id)
+    else:
+        directory = resource_dir(data_dir, kind, job.target_id)
     if kind == "dataset" and keep_upload:
         for entry in directory.iterdir() if directory.is_dir() else ():
             if entry.name != SOURCE:

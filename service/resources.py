@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 Kind = Literal["dataset", "model", "policy"]
-JobKind = Literal["ingest", "fit", "solve"]
+JobKind = Literal["ingest", "fit", "solve", "append"]
 ResourceStatus = Literal["processing", "ready", "failed"]
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
@@ -59,5 +59,5 @@ KINDS: dict[Kind, ResourceKind] = {
 JOB_PREFIX = "jb"
 """The prefix of job ids."""
 
-TARGET_KIND: dict[str, Kind] = {k.job: k.name for k in KINDS.values()}
-"""The kind of resource each kind of job produces."""
+TARGET_KIND: dict[str, Kind] = {**{k.job: k.name for k in KINDS.values()}, "append": "dataset"}
+"""The kind of resource each kind of job produces (an ``append`` job: a part of a dataset)."""

@@ -20,6 +20,7 @@ __all__ = [
     "CellCoverage",
     "CellsCoverage",
     "Coverage",
+    "DatasetParts",
     "DatasetPublic",
     "DatasetSummary",
     "DatasetsPublic",
@@ -30,6 +31,7 @@ __all__ = [
     "ModelPublic",
     "ModelSummary",
     "ModelsPublic",
+    "PartPublic",
     "PoliciesPublic",
     "PolicyAccepted",
     "PolicyCreate",
@@ -204,6 +206,33 @@ class DatasetSummary(Schema):
     )
 
 
+class PartPublic(Schema):
+    """One partition of a dataset: its first upload (number 0) or a part appended later."""
+
+    number: int = Field(description="Its number: 0 is the first upload.", examples=[1])
+    status: ResourceStatus = _STATUS
+    job_id: str | None = _JOB_ID
+    created_at: str = _CREATED
+    size_bytes: int = Field(description="Size of the uploaded file.", examples=[1048576])
+    rows: int | None = Field(
+        description="Rows of its canonical table (null until ready).", examples=[10000]
+    )
+    episodes: int | None = Field(
+        description="Episodes in it (null until ready); none continues into another part.",
+        examples=[10],
+    )
+    error: Problem | None = Field(default=None, description="Why parsing failed.", examples=[None])
+
+
+class DatasetParts(Schema):
+    """The partitions of an uploaded dataset (POST /v1/datasets/{id}/parts appends one)."""
+
+    count: int = Field(description="Number of parts, every status.", examples=[2])
+    ready: int = Field(description="Parts ready: what a new model is fitted on.", examples=[2])
+    rows: int = Field(description="Rows of the ready parts together.", examples=[20000])
+    data: list[PartPublic] = Field(description="The parts by number.")
+
+
 class DatasetPublic(Schema):
     """An uploaded log and, once parsed, its summary."""
 
@@ -217,6 +246,14 @@ class DatasetPublic(Schema):
         default=None, description="What the log holds (once ready)."
     )
     error: Problem | None = Field(default=None, description="Why parsing failed.", examples=[None])
+    parts: DatasetParts | None = Field(
+        default=None,
+        description=(
+            "Its partitions: the first upload (part 0), then the appended parts, each its own "
+            "recording; 'summary' describes part 0. Null for a registered dataset, whose "
+            "files are fixed and described together by 'summary'."
+        ),
+    )
 
 
 class DatasetsPublic(Schema):
@@ -352,6 +389,15 @@ class ModelPublic(Schema):
     )
     estimator: EstimatorSpec = Field(
         description="The estimator as requested.", examples=[_ESTIMATOR_EXAMPLE]
+    )
+    parts: list[int] | None = Field(
+        default=None,
+        description=(
+            "The dataset's parts it was fitted on, by number (0: the first upload; a registered "
+            "dataset's files by position); parts appended later are not in it, a new model is. "
+            "Null for models made before parts existed (fitted on part 0)."
+        ),
+        examples=[[0, 1]],
     )
     summary: ModelSummary | None = Field(default=None, description="What was fitted (once ready).")
     error: Problem | None = Field(default=None, description="Why the fit failed.", examples=[None])

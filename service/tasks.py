@@ -29,13 +29,14 @@ from core.report import Report
 from core.report.assemble import coverage_warnings
 from core.spec import LogSpec
 from core.stages import READ, fit_stages
-from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
+from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, part_dir, resource_dir
 from service.atomic import atomic_path, write_json, write_npz
 from service.dask_sweep import worker_sweep
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import Conflict, NotFound
 from service.ingest_limits import ingest_limits
 from service.job_context import Progress, ProgressReporter, WorkerContext
+from service.partitioned_fit import fit_partitioned, partition_paths
 from service.resources import TARGET_KIND
 from service.schemas import Coverage, DatasetSummary, ModelSummary, TimeRange
 from service.store import Store
@@ -72,17 +73,31 @@ _UPLOAD = "the uploaded log"
 
 
 def ingest_dataset(
-    context: WorkerContext, dataset_id: str, request: DatasetRequest, progress: Progress | None
+    context: WorkerContext,
+    dataset_id: str,
+    request: DatasetRequest,
+    progress: Progress | None,
+    *,
+    directory: Path | None = None,
 ) -> dict[str, Any]:
     """Parse a dataset's uploaded log (or its registered partitions) into its canonical table.
 
     Progress is reported per chunk as ``k / (k + 10)`` after ``k`` chunks: the reader does not
     know the number of rows in advance, and this stays monotone and below 1.
 
+    Args:
+        context: The worker's context.
+        dataset_id: The dataset.
+        request: Its request document.
+        progress: Progress callback (None inline).
+        directory: Where the upload (``source``) is and the table goes: an appended part's
+            directory; by default the dataset's own.
+
     Returns:
         The :class:`~service.schemas.DatasetSummary` as a JSON object.
     """
-    directory = resource_dir(context.data_dir, "dataset", dataset_id)
+    if directory is None:
+        directory = resource_dir(context.data_dir, "dataset", dataset_id)
     spec = request.spec
     stats = LogStats()
     parts: list[LogStats] = []
@@ -142,10 +157,13 @@ def _dataset_summary(stats: LogStats, spec: LogSpec) -> dict[str, Any]:
 def fit_dataset_model(
     context: WorkerContext, model_id: str, request: ModelRequest, progress: Progress | None
 ) -> dict[str, Any]:
-    """Fit a model on its dataset's canonical table and store it as npz + JSON.
+    """Fit a model on its dataset and store it as npz + JSON.
 
+    A single-file dataset is fitted from its canonical table; a partitioned one (appended
+    parts, registered files) partition by partition (:mod:`service.partitioned_fit`).
     Progress: the pass that fits the grid (when the spec needs the data) is the first half,
-    the counting pass the second, each by rows read over the dataset's rows.
+    the counting pass the second, each by rows read over the dataset's rows (by partitions
+    counted, when partitioned).
 
     Returns:
         The :class:`~service.schemas.ModelSummary` as a JSON object.
@@ -157,14 +175,18 @@ def fit_dataset_model(
         if progress is not None:
             progress((0.0 if stage == "grid" else 0.5) + 0.5 * min(rows / total, 1.0))
 
-    model = fit_model(
-        _parquet_source(parquet, context.chunk_rows),
-        request.log,
-        request.grid,
-        request.estimator,
-        progress=on_rows if progress is None else fit_stages(progress.stage, on_rows),
-        max_cells=context.max_cells,
-    )
+    paths = partition_paths(context, request)
+    if paths is not None:
+        model = fit_partitioned(context, paths, request, progress)
+    else:
+        model = fit_model(
+            _parquet_source(parquet, context.chunk_rows),
+            request.log,
+            request.grid,
+            request.estimator,
+            progress=on_rows if progress is None else fit_stages(progress.stage, on_rows),
+            max_cells=context.max_cells,
+        )
     directory = resource_dir(context.data_dir, "model", model_id)
     directory.mkdir(parents=True, exist_ok=True)
     write_npz(directory / ARRAYS, model.to_arrays())
@@ -283,6 +305,10 @@ def run_task(
         raise NotFound(msg)
     if kind == "ingest":
         return ingest_dataset(context, target_id, DatasetRequest.read(row.request), reporter)
+    if kind == "append":
+        directory = part_dir(context.data_dir, target_id, reporter.job_id)
+        request = DatasetRequest.read(row.request)
+        return ingest_dataset(context, target_id, request, reporter, directory=directory)
     if kind == "fit":
         return fit_dataset_model(context, target_id, ModelRequest.read(row.request), reporter)
     return solve_policy(context, target_id, PolicyRequest.read(row.request), reporter)

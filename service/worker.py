@@ -15,7 +15,7 @@ from service.errors import problem_from_exception
 from service.job_context import JobCancelled, ProgressReporter, WorkerContext, cancelled
 from service.leftovers import discard_failed
 from service.resources import TARGET_KIND
-from service.store import Store
+from service.store import JobRow, Store
 from service.tasks import run_task
 
 __all__ = ["run_job", "warm_up"]
@@ -51,13 +51,13 @@ def run_job(context: WorkerContext, job_id: str) -> None:
         summary = run_task(context, job.kind, job.target_id, reporter)
     except JobCancelled:
         store.complete_job(job_id, "cancelled", error=cancelled(job_id))
-        _discard(context, job.kind, job.target_id)
+        _discard(context, job)
     except Exception as exc:
         body = problem_from_exception(exc, instance=f"/v1/jobs/{job_id}")
         if body["status"] >= 500:
             logger.exception("job %s (%s) failed", job_id, job.kind)
         store.complete_job(job_id, "failed", error=body)
-        _discard(context, job.kind, job.target_id)
+        _discard(context, job)
     else:
         store.complete_job(job_id, "succeeded", summary=summary)
         kind = TARGET_KIND[job.kind]
@@ -66,7 +66,6 @@ def run_job(context: WorkerContext, job_id: str) -> None:
             shutil.rmtree(resource_dir(context.data_dir, kind, job.target_id), ignore_errors=True)
 
 
-def _discard(context: WorkerContext, job_kind: str, target_id: str) -> None:
+def _discard(context: WorkerContext, job: JobRow) -> None:
     # After the row says "failed": a reader never finds a ready row without its artifacts.
-    keep = context.keep_failed_uploads
-    discard_failed(context.data_dir, job_kind, target_id, keep_upload=keep)
+    discard_failed(context.data_dir, job, keep_upload=context.keep_failed_uploads)

@@ -1,4 +1,4 @@
-"""``/v1/datasets``: upload, list, get, preview and delete logs."""
+"""``/v1/datasets``: upload, append parts to, list, get, preview and delete logs."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from service.deps import ExecutorDep, PageDep, SettingsDep, StoreDep
 from service.etags import IfNoneMatchDep, with_etag
 from service.filters import ResourceStatusDep
 from service.ingest import accept_dataset
-from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, resource_location
+from service.locations import ACCEPTED_HEADERS, CREATED_HEADERS, job_location, resource_location
+from service.parts import accept_part
 from service.policy_exports import PARQUET_MEDIA_TYPE
 from service.preview import preview_table
 from service.schemas import DatasetPublic, DatasetsPublic, Preview, problem_response
@@ -41,6 +42,33 @@ _UPLOAD_BODY: dict[str, Any] = {
                             "description": "The LogSpec as JSON text (schema LogSpec).",
                             "example": '{"format": "csv", "state": ["level"], '
                             '"action": "valve", "reward": "reward"}',
+                        },
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+_PART_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file"],
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "The part's log, in the dataset's format.",
+                        },
+                        "spec": {
+                            "type": "string",
+                            "description": "Optional: the dataset's LogSpec as JSON text; a "
+                            "different spec is refused (422).",
                         },
                     },
                 }
@@ -86,6 +114,35 @@ async def create_dataset(
     return dataset_public(row)
 
 
+@router.post(
+    "/{dataset_id}/parts",
+    response_model=DatasetPublic,
+    status_code=status.HTTP_202_ACCEPTED,
+    openapi_extra=_PART_BODY,
+    responses={
+        **_NOT_FOUND,
+        202: {"headers": ACCEPTED_HEADERS},
+        400: problem_response("Malformed multipart body."),
+        409: problem_response("The dataset is not ready, or was registered from a glob."),
+        413: problem_response("The file exceeds the upload limit."),
+        415: problem_response("The body is not multipart/form-data."),
+    },
+)
+async def append_dataset_part(
+    dataset_id: str,
+    request: Request,
+    response: Response,
+    store: StoreDep,
+    settings: SettingsDep,
+    executor: ExecutorDep,
+) -> DatasetPublic:
+    """Append a log file to a dataset as its next part (parsed as a job, with its spec)."""
+    job = await accept_part(request, dataset_id, store=store, settings=settings, executor=executor)
+    job_location(response, job.id, "queued")
+    row = catalog.require(store, "dataset", dataset_id)
+    return dataset_public(row, store.list_parts(dataset_id))
+
+
 @router.get("", response_model=DatasetsPublic)
 def list_datasets(
     store: StoreDep, page: PageDep, status: ResourceStatusDep = None
@@ -94,13 +151,15 @@ def list_datasets(
     rows, count = store.list_resources(
         "dataset", offset=page.offset, limit=page.limit, status=status
     )
-    return DatasetsPublic(data=[dataset_public(r) for r in rows], count=count)
+    data = [dataset_public(r, store.list_parts(r.id)) for r in rows]
+    return DatasetsPublic(data=data, count=count)
 
 
 @router.get("/{dataset_id}", response_model=DatasetPublic, responses=_NOT_FOUND)
 def get_dataset(dataset_id: str, store: StoreDep) -> DatasetPublic:
-    """Get a dataset with its summary (rows, episodes, columns, time range, warnings)."""
-    return dataset_public(catalog.require(store, "dataset", dataset_id))
+    """Get a dataset with its summary (rows, episodes, columns, time range, warnings), parts."""
+    row = catalog.require(store, "dataset", dataset_id)
+    return dataset_public(row, store.list_parts(dataset_id))
 
 
 @router.get(

@@ -103,5 +103,6 @@ def test_the_document_names_the_headers_of_every_201_and_202() -> None:
                 if code in op["responses"]:
                     assert "Location" in op["responses"][code]["headers"], op["operationId"]
                     seen += 1
-    # datasets 201/202, partitioned datasets 202, models 201/202, policies 202, cancel 202
-    assert seen == 7
+    # datasets 201/202, parts 202, partitioned datasets 202, models 201/202, policies 202,
+    # cancel 202
+    assert seen == 8

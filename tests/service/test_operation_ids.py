@@ -18,6 +18,7 @@ EXPECTED = {
     ("delete", "/v1/datasets/{dataset_id}"): "deleteDataset",
     ("get", "/v1/datasets/{dataset_id}/preview"): "previewDataset",
     ("get", "/v1/datasets/{dataset_id}/table"): "getDatasetTable",
+    ("post", "/v1/datasets/{dataset_id}/parts"): "appendDatasetPart",
     ("post", "/v1/partitioned-datasets"): "registerPartitionedDataset",
     ("get", "/v1/jobs"): "listJobs",
     ("get", "/v1/jobs/{job_id}"): "getJob",
