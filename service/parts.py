@@ -31,7 +31,7 @@ from service.errors import Conflict, NotFound, UnprocessableRequest, problem_fro
 from service.executor import JobExecutor
 from service.ingest import log_spec
 from service.settings import Settings
-from service.store import JobRow, Store, new_id, utc_now
+from service.store import JobRow, PartRow, Store, new_id, utc_now
 from service.upload import Upload, receive_upload
 
 __all__ = ["accept_part"]
@@ -57,7 +57,7 @@ async def accept_part(
     store: Store,
     settings: Settings,
     executor: JobExecutor,
-) -> JobRow:
+) -> PartRow:
     """Store an uploaded file as the next part of a ready dataset and queue its parse.
 
     The form is the upload's: a ``file`` part, and a ``spec`` part that may be left out (the
@@ -66,7 +66,7 @@ async def accept_part(
     failure before that removes the directory.
 
     Returns:
-        The queued ``append`` job.
+        The new part, ``processing``, as inserted with its queued ``append`` job.
 
     Raises:
         NotFound: No such dataset (or it was deleted during the upload).
@@ -87,7 +87,7 @@ async def accept_part(
         with atomic_path(directory / SOURCE) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             _check_form(upload, document, settings.max_record_bytes)
-        store.insert_part(job, upload.size)
+        part = store.insert_part(job, upload.size)
     except IntegrityError:
         shutil.rmtree(directory, ignore_errors=True)
         msg = f"dataset {dataset_id!r} was deleted while the part was uploaded"
@@ -100,7 +100,7 @@ async def accept_part(
     except Exception as exc:
         store.complete_job(job.id, "failed", error=problem_from_exception(exc))
         raise
-    return job
+    return part
 
 
 def _check_form(upload: Upload, document: DatasetRequest, cap: int) -> None:

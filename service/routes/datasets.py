@@ -137,10 +137,12 @@ async def append_dataset_part(
     executor: ExecutorDep,
 ) -> DatasetPublic:
     """Append a log file to a dataset as its next part (parsed as a job, with its spec)."""
-    job = await accept_part(request, dataset_id, store=store, settings=settings, executor=executor)
-    job_location(response, job.id, "queued")
+    part = await accept_part(request, dataset_id, store=store, settings=settings, executor=executor)
+    job_location(response, part.job_id, "queued")
     row = catalog.require(store, "dataset", dataset_id)
-    return dataset_public(row, store.list_parts(dataset_id))
+    # The new part as accepted, even if its job has already moved on.
+    parts = [part if p.number == part.number else p for p in store.list_parts(dataset_id)]
+    return dataset_public(row, parts)
 
 
 @router.get("", response_model=DatasetsPublic)
