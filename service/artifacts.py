@@ -69,7 +69,7 @@ def part_dir(data_dir: Path, dataset_id: str, job_id: str) -> Path:
 
 
 def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:
-    """Delete leftover temp files and resource directories without a row; return the count.
+    """Delete leftover temp files, resource and part directories without a row; the count.
 
     A directory without a row is what a crash leaves between writing artifacts and committing
     the row (or during a delete), so it holds nothing that was acknowledged.
@@ -83,4 +83,10 @@ def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:
             if entry.is_dir() and entry.name not in known_ids:
                 shutil.rmtree(entry, ignore_errors=True)
                 removed += 1
+            elif (entry / "parts").is_dir():
+                # An append that crashed between its upload and its row left a part directory.
+                for part in (entry / "parts").iterdir():
+                    if part.name not in known_ids:
+                        shutil.rmtree(part, ignore_errors=True)
+                        removed += 1
     return removed

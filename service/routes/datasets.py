@@ -178,7 +178,7 @@ def preview_dataset(
     settings: SettingsDep,
     rows: Annotated[int, Query(ge=1, le=1000, description="Rows to show.", examples=[20])] = 20,
 ) -> Preview:
-    """Show the first rows of the dataset's canonical table."""
+    """Show the first rows of the dataset's canonical table (its first upload's, part 0)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
     return preview_table(settings.data_dir, dataset_id, rows)
 
@@ -209,7 +209,7 @@ def get_dataset_table(
     ] = "parquet",
     if_none_match: IfNoneMatchDep = None,
 ) -> Response:
-    """Download the dataset's canonical transition table (one row per logged step)."""
+    """Download the dataset's canonical transition table (part 0's; one row per logged step)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
     return dataset_table(settings.data_dir, dataset_id, format, if_none_match)
 

@@ -284,8 +284,9 @@ class Store:
             conn.execute(resources.delete().where(resources.c.id.in_(resource_ids)))
 
     def all_ids(self) -> set[str]:
-        """The ids of every resource (start-up uses them to find orphaned artifacts)."""
-        return {r["id"] for r in self._read(select(resources.c.id))}
+        """The ids of every resource and of every part's job (start-up finds orphans by them)."""
+        ids = {r["id"] for r in self._read(select(resources.c.id))}
+        return ids | {r["job_id"] for r in self._read(select(dataset_parts.c.job_id))}
 
     # --- jobs ------------------------------------------------------------------------------
 

@@ -167,3 +167,23 @@ def test_deleting_a_dataset_deletes_its_parts(client: TestClient, data_dir: Path
     assert client.delete(f"/v1/datasets/{dataset['id']}").status_code == 204
     assert not (data_dir / "datasets" / dataset["id"]).exists()
     assert client.get(f"/v1/datasets/{dataset['id']}").status_code == 404
+
+
+def test_a_part_directory_without_a_row_is_removed_at_start_up(tmp_path: Path) -> None:
+    data_dir = tmp_path / "data"
+    first, second = split_by_episode(chain_log(), [6])
+    with TestClient(create_app(make_settings(data_dir))) as c:
+        dataset = ready(c, upload(c, first))
+        kept = appended(c, dataset["id"], second)["parts"]["data"][1]["job_id"]
+    parts = data_dir / "datasets" / dataset["id"] / "parts"
+    # What a crash between an append's upload and its row leaves.
+    (parts / "jb_00000000000000ff").mkdir()
+    (parts / "jb_00000000000000ff" / "source").write_text(second)
+    with TestClient(create_app(make_settings(data_dir))) as c:
+        assert [
+            p["status"] for p in c.get(f"/v1/datasets/{dataset['id']}").json()["parts"]["data"]
+        ] == [
+            "ready",
+            "ready",
+        ]
+    assert [p.name for p in parts.iterdir()] == [kept]
