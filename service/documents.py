@@ -38,11 +38,14 @@ class DatasetRequest(_Document):
         size_bytes: Size of the upload (or of all partitions), bytes.
         paths: A registered dataset's partitions, in order (absolute paths on shared storage);
             ``None`` for an upload (the dataset's ``source``).
+        stamps: Each registered file's ``[size in bytes, mtime in ns]`` at registration, which
+            a fit checks (None in datasets registered before stamps were recorded).
     """
 
     spec: LogSpec
     size_bytes: int
     paths: list[str] | None = None
+    stamps: list[tuple[int, int]] | None = None
 
 
 class ModelRequest(_Document):

@@ -22,7 +22,7 @@ from core.stages import GRID
 from service.artifacts import SOURCE, part_dir, resource_dir
 from service.dask_partitions import partition_map
 from service.documents import DatasetRequest, ModelRequest
-from service.errors import NotFound
+from service.errors import Conflict, NotFound
 from service.job_context import Progress, WorkerContext
 from service.store import PartRow, ResourceRow, Store
 
@@ -56,20 +56,41 @@ def partition_paths(context: WorkerContext, request: ModelRequest) -> list[str] 
 
     Raises:
         NotFound: The dataset was deleted before the fit ran.
+        Conflict: A registered file changed (size or mtime) since its registration.
     """
     store = Store(context.db_path)
     dataset = store.get("dataset", request.dataset_id)
     if dataset is None:
         msg = f"dataset {request.dataset_id!r} was deleted before the fit ran"
         raise NotFound(msg)
-    registered = DatasetRequest.read(dataset.request).paths
+    document = DatasetRequest.read(dataset.request)
+    registered = document.paths
     if registered is not None:
         numbers = request.parts if request.parts is not None else range(len(registered))
+        if document.stamps is not None:
+            for n in numbers:
+                _unchanged(registered[n], document.stamps[n])
         return [registered[n] for n in numbers]
     if request.parts is None or request.parts == [0]:
         return None
     by_number = {p.number: p for p in store.list_parts(dataset.id)}
     return part_paths(context.data_dir, dataset, [by_number[n] for n in request.parts if n])
+
+
+def _unchanged(path: str, stamp: tuple[int, int]) -> None:
+    """Raise :class:`Conflict` if the registered file is not as it was at registration."""
+    try:
+        st = Path(path).stat()
+        now: tuple[int, int] | None = (st.st_size, st.st_mtime_ns)
+    except OSError:
+        now = None
+    if now != tuple(stamp):
+        found = "is gone" if now is None else "was changed"
+        msg = (
+            f"the registered file {path!r} {found} since the dataset was registered, so its "
+            "summary no longer describes it; register the files again for a new dataset"
+        )
+        raise Conflict(msg, file=path)
 
 
 def fit_partitioned(

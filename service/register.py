@@ -109,10 +109,12 @@ def register_dataset(
         UnprocessableRequest: The glob is not absolute, or matches no file or too many.
     """
     files = _match(body.glob, settings.partition_roots)
+    stats = [f.stat() for f in files]
     document = DatasetRequest(
         spec=capped_spec(body.spec, settings.max_record_bytes),
-        size_bytes=sum(f.stat().st_size for f in files),
+        size_bytes=sum(s.st_size for s in stats),
         paths=[str(f) for f in files],
+        stamps=[(s.st_size, s.st_mtime_ns) for s in stats],
     )
     dataset_id = new_id("dataset")
     resource_dir(settings.data_dir, "dataset", dataset_id).mkdir(parents=True)

@@ -135,3 +135,23 @@ def test_registration_is_off_without_roots(tmp_path: Path) -> None:
     with TestClient(create_app(make_settings(tmp_path / "data"))) as c:
         body = problem(register(c, f"{tmp_path}/*.csv"), 403)
     assert "SIGMAQ_PARTITION_ROOTS" in body["detail"]
+
+
+def test_a_registered_file_changed_since_registration_fails_the_fit(
+    client: TestClient, shared: Path
+) -> None:
+    log = chain_log()
+    paths = []
+    for i, part in enumerate(split_by_episode(log, [6])):
+        paths.append(shared / "plant" / f"shift-{i}.csv")
+        paths[-1].write_text(part)
+    registered = ready(client, register(client, f"{shared}/plant/shift-*.csv"))
+    assert model_counts(client, registered["id"])["transitions"] > 0
+    paths[1].write_text(split_by_episode(log, [6])[1] + "11,99.0,0,1,0.5\n")
+    body = {"dataset_id": registered["id"], "grid": GRID, "estimator": ESTIMATOR}
+    # A small dataset is fitted within the request, so the refusal is the answer.
+    error = problem(client.post("/v1/models", json=body), 409)
+    assert error["detail"] == (
+        f"the registered file {str(paths[1])!r} was changed since the dataset was registered, "
+        "so its summary no longer describes it; register the files again for a new dataset"
+    )
