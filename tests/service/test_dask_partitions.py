@@ -22,25 +22,14 @@ from core.spec import EstimatorSpec, GridSpec, LogSpec
 from service.main import create_app
 from service.tasks import load_model
 from tests.service.conftest import ESTIMATOR, GRID, LOG_SPEC, chain_log, make_settings, upload
+from tests.service.test_dask import cluster, dask_client
 from tests.service.test_dataset_parts import appended, fit
 from tests.service.test_registered_datasets import ready, register, split_by_episode
 
+__all__ = ["cluster", "dask_client"]  # the two-worker LocalCluster of test_dask.py
+
 CUTS = [2, 4, 6, 8, 10]
 """Episodes 0..11 of the chain log cut into six partitions."""
-
-
-@pytest.fixture(scope="module")
-def cluster() -> Iterator[LocalCluster]:
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-    ) as local:
-        yield local
-
-
-@pytest.fixture(scope="module")
-def dask_client(cluster: LocalCluster) -> Iterator[Client]:
-    with Client(cluster) as client:
-        yield client
 
 
 @pytest.fixture
