@@ -38,11 +38,14 @@ class DatasetRequest(_Document):
         size_bytes: Size of the upload (or of all partitions), bytes.
         paths: A registered dataset's partitions, in order (absolute paths on shared storage);
             ``None`` for an upload (the dataset's ``source``).
+        stamps: Each registered file's ``[size in bytes, mtime in ns]`` at registration, which
+            a fit checks (None in datasets registered before stamps were recorded).
     """
 
     spec: LogSpec
     size_bytes: int
     paths: list[str] | None = None
+    stamps: list[tuple[int, int]] | None = None
 
 
 class ModelRequest(_Document):
@@ -53,7 +56,10 @@ class ModelRequest(_Document):
         grid: The grid as requested (None: the automatic grid).
         estimator: The estimator as requested.
         log: The dataset's log spec (it names the state keys and the action).
-        dataset_rows: Rows of the dataset's table, for progress.
+        dataset_rows: Rows of the dataset's table (all the parts fitted), for progress.
+        parts: The dataset's partitions the model is fitted on, by number: the first upload
+            is 0, appended parts follow; a registered dataset's files by position. None in
+            models made before parts existed (fitted on the first upload's table).
     """
 
     dataset_id: str
@@ -61,6 +67,7 @@ class ModelRequest(_Document):
     estimator: EstimatorSpec
     log: LogSpec
     dataset_rows: int
+    parts: list[int] | None = None
 
 
 class PolicyRequest(_Document):
