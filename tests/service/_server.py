@@ -23,7 +23,8 @@ import httpx
 import psutil
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-START_TIMEOUT_S = 30.0
+# An idle machine answers in 2–8 s; 22–30 s were seen with the 2 cores shared at load 13–18.
+START_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
 API_KEY = "e2e-test-key"
 
