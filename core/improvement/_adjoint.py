@@ -38,6 +38,7 @@ from core import Estimate
 __all__ = [
     "ImprovementMoments",
     "PolicyValues",
+    "cross_moment",
     "improvement_moments",
     "policy_q",
     "policy_values",
@@ -230,7 +231,7 @@ def _extend(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.append(v, 0.0)
 
 
-def _cross_moment(
+def cross_moment(
     estimate: Estimate, v1: NDArray[np.float64], v2: NDArray[np.float64], gamma: float
 ) -> NDArray[np.float64]:
     """``Σ_k p_k d1_k d2_k`` per row with ``d = R + γ V`` (``V`` terminal-extended)."""
@@ -278,9 +279,9 @@ def improvement_moments(
     if old is None:
         old = policy_values(estimate, behaviour, gamma=gamma, start=start)
     w_new, w_old = new.weight, old.weight
-    m_nn = _cross_moment(estimate, new.v, new.v, gamma)
-    m_oo = _cross_moment(estimate, old.v, old.v, gamma)
-    m_no = _cross_moment(estimate, new.v, old.v, gamma)
+    m_nn = cross_moment(estimate, new.v, new.v, gamma)
+    m_oo = cross_moment(estimate, old.v, old.v, gamma)
+    m_no = cross_moment(estimate, new.v, old.v, gamma)
     second = w_new**2 * m_nn + w_old**2 * m_oo - 2.0 * w_new * w_old * m_no
     first = w_new * new.q - w_old * old.q
     # c (Σ p x² − (Σ p x)²) ≥ 0 exactly; rounding can leave it a few ulps negative.
@@ -311,6 +312,6 @@ def start_variance(
     """
     values = policy_values(estimate, policy, gamma=gamma, start=start)
     w = values.weight
-    m = _cross_moment(estimate, values.v, values.v, gamma)
+    m = cross_moment(estimate, values.v, values.v, gamma)
     spread = np.maximum(estimate.cov_scale * (m - values.q**2), 0.0)
     return values.start_value, float((w**2 * (spread + estimate.p2_var_r)).sum())

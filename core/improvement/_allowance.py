@@ -2,16 +2,37 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
 from core import Estimate, TransitionCounts
 from core.improvement._adjoint import ImprovementMoments
 
-__all__ = ["successor_tallies", "unseen_allowance", "unseen_mass"]
+__all__ = ["UnseenCharge", "successor_tallies", "unseen_allowance", "unseen_mass"]
 
 _CONFIDENCE = 1.0
 """Standard errors taken off the Good–Turing estimate before it may replace β/(N + β)."""
+
+
+@dataclass(frozen=True, eq=False)
+class UnseenCharge:
+    """The allowance of one candidate and the uncertainty of the mass it charges.
+
+    Attributes:
+        allowance: The first-order loss subtracted from E[ΔV] (reward units, ≥ 0).
+        exposure: Shape ``(S*A,)``; ∂ΔV/∂m per pair (reward units).
+        mass_variance: Shape ``(S*A,)``; the Beta variance of each pair's unseen mass m.
+    """
+
+    allowance: float
+    exposure: NDArray[np.float64]
+    mass_variance: NDArray[np.float64]
+
+    def pair_variance(self, n_states: int) -> NDArray[np.float64]:
+        """Shape ``(S, A)``; each pair's share of Var ΔV through its unseen mass."""
+        return (self.exposure**2 * self.mass_variance).reshape(n_states, -1)
 
 
 def successor_tallies(counts: TransitionCounts) -> NDArray[np.float64]:
@@ -62,7 +83,7 @@ def unseen_allowance(
     gamma: float,
     r_min: float,
     tallies: NDArray[np.float64] | None = None,
-) -> tuple[float, NDArray[np.float64]]:
+) -> UnseenCharge:
     """First-order loss if the new policy's *extra* visits met unseen successors at their worst.
 
     A pair tried N times may still have successors never seen, with mass ~ β/(N + β)
@@ -76,7 +97,8 @@ def unseen_allowance(
     is shift-invariant and scale-equivariant.
     """
     if pessimism == 0:
-        return 0.0, np.zeros_like(mom.pair_variance)
+        zero = np.zeros(mom.pair_variance.size)
+        return UnseenCharge(0.0, zero, zero)
     new = mom.new
     s = estimate.n_states
     acted = estimate.visits.reshape(s, -1).sum(axis=1) > 0
@@ -91,5 +113,5 @@ def unseen_allowance(
     # exposure in ΔV is the difference of the two policies' (w · gap): symmetric, so leaving
     # a thin pair is as uncertain as entering it.
     exposure = new.weight * gap - mom.old.weight * np.maximum(mom.old.q - worst, 0.0)
-    var = exposure**2 * unseen * (1.0 - unseen) / (n + pessimism + 1.0)
-    return float((extra * unseen * gap).sum()), var.reshape(s, -1)
+    mass_variance = unseen * (1.0 - unseen) / (n + pessimism + 1.0)
+    return UnseenCharge(float((extra * unseen * gap).sum()), exposure, mass_variance)

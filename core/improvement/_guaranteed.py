@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,15 +43,24 @@ from core.improvement._batch import Batch, Improvement, empirical_behaviour
 from core.improvement._family import Pessimism, candidate_family
 from core.improvement._model import fallback_reward, fit_observed
 from core.improvement._optimism import optimism
+from core.improvement._simultaneous import (
+    ClaimTerms,
+    improvement_covariance,
+    max_t_xi,
+    union_bound_xi,
+)
 
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_BOOTSTRAP",
+    "DEFAULT_CORRECTION",
     "DEFAULT_EPSILONS",
     "DEFAULT_PESSIMISM",
     "DEFAULT_PESSIMISTIC_THRESHOLDS",
+    "DEFAULT_SPREAD",
     "DEFAULT_THRESHOLDS",
     "Candidate",
+    "Correction",
     "GuaranteedImprovement",
     "guaranteed_improvement",
     "guaranteed_improvements",
@@ -75,6 +85,17 @@ DEFAULT_PESSIMISM = 0.25
 
 DEFAULT_BOOTSTRAP = 8
 """Redrawn logs per candidate for the optimizer's-curse correction (docs/decisions.md)."""
+
+Correction = Literal["max-t", "union"]
+"""How ξ is raised for the choice among K candidates (:mod:`~core.improvement._simultaneous`):
+``"max-t"`` the simultaneous quantile under the candidates' joint normal errors, ``"union"``
+the union bound."""
+
+DEFAULT_CORRECTION: Correction = "union"
+"""The selection correction (measured: docs/decisions.md)."""
+
+DEFAULT_SPREAD = False
+"""Whether a candidate's σ is at least the bootstrap gaps' spread (docs/decisions.md)."""
 
 _TOP_PAIRS = 10
 _HOLDOUT_BLOCKS = 10
@@ -159,13 +180,6 @@ class GuaranteedImprovement:
         )
 
 
-def _corrected_xi(xi: float, k: int) -> float:
-    """``Φ⁻¹(1 − (1 − Φ(ξ))/K)``: each of K bounds at the level that keeps their union at ξ."""
-    if k <= 1:
-        return xi
-    return float(norm.isf(norm.sf(xi) / k))
-
-
 def _split(batch: Batch, holdout: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Masks (build, score) of the transitions: whole episodes, else time blocks.
 
@@ -208,6 +222,8 @@ def guaranteed_improvements(
     bootstrap: int = DEFAULT_BOOTSTRAP,
     epsilons: tuple[float, ...] = DEFAULT_EPSILONS,
     pessimistic_thresholds: tuple[int, ...] = DEFAULT_PESSIMISTIC_THRESHOLDS,
+    correction: Correction = DEFAULT_CORRECTION,
+    spread: bool = DEFAULT_SPREAD,
 ) -> list[GuaranteedImprovement]:
     """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
 
@@ -236,6 +252,9 @@ def guaranteed_improvements(
         epsilons: The ε ladder of the Approx-Soft-SPIBB candidates (empty: none).
         pessimistic_thresholds: The N∧ ladder of the candidates built on the pessimistic
             model (empty: none).
+        correction: The selection correction of ξ (:data:`Correction`).
+        spread: Take each candidate's σ as at least the sd of its bootstrap gaps (needs
+            ``bootstrap ≥ 2``; the within-candidate selection that a fixed policy's σ misses).
 
     Returns:
         One :class:`GuaranteedImprovement` per ξ.
@@ -273,6 +292,8 @@ def guaranteed_improvements(
 
     scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]]
     scored = []
+    terms: list[ClaimTerms] = []
+    mass_variance = np.zeros(batch.n_states * batch.n_actions)
     seen: list[NDArray[np.float64]] = []
     for family, threshold, epsilon, construct in candidate_family(
         thresholds,
@@ -299,32 +320,51 @@ def guaranteed_improvements(
             deferred=deferred,
             old=old,
         )
-        allowance, unseen_var = unseen_allowance(model_score, mom, pessimism, gamma, r_min, tallies)
-        pair_var = mom.pair_variance + unseen_var
-        sigma = math.sqrt(mom.variance + float(unseen_var.sum()))
+        charge = unseen_allowance(model_score, mom, pessimism, gamma, r_min, tallies)
+        mass_variance = charge.mass_variance
+        terms.append(ClaimTerms(mom.new, deferred, charge.exposure))
+        pair_var = mom.pair_variance + charge.pair_variance(batch.n_states)
+        sigma = math.sqrt(float(pair_var.sum() + mom.behaviour_variance.sum()))
         curse = 0.0
         if holdout == 0 and bootstrap > 0:
-            curse = max(
-                optimism(
-                    score_counts,
-                    model_score,
-                    construct,
-                    pi_score,
-                    alpha=alpha,
-                    gamma=gamma,
-                    start=d0,
-                    draws=bootstrap,
-                ),
-                0.0,
+            gaps = optimism(
+                score_counts,
+                model_score,
+                construct,
+                pi_score,
+                alpha=alpha,
+                gamma=gamma,
+                start=d0,
+                draws=bootstrap,
             )
-        expected = mom.expected - allowance - curse
-        cand = Candidate(threshold, expected, allowance, curse, sigma, math.nan, epsilon, family)
+            curse = max(gaps.mean, 0.0)
+            if spread:
+                sigma = max(sigma, gaps.sd)
+        expected = mom.expected - charge.allowance - curse
+        cand = Candidate(
+            threshold, expected, charge.allowance, curse, sigma, math.nan, epsilon, family
+        )
         scored.append((cand, policy, deferred, pair_var))
 
     # In deferred cells the operators act: their given policy, else the log's estimate of it.
     full_behaviour = empirical_behaviour(batch) if behaviour is None else np.asarray(behaviour)
     visits = batch.action_counts()
-    return [_decide(scored, xi, full_behaviour, visits, n_states=batch.n_states) for xi in xis]
+    if correction == "max-t" and len(terms) > 1:
+        cov = improvement_covariance(
+            model_score,
+            terms,
+            old,
+            gamma=gamma,
+            behaviour_visits=cell_visits,
+            unseen_variance=mass_variance,
+        )
+        corrected = [max_t_xi(xi, cov) for xi in xis]
+    else:
+        corrected = [union_bound_xi(xi, len(scored)) for xi in xis]
+    return [
+        _decide(scored, xi, xi_k, full_behaviour, visits, n_states=batch.n_states)
+        for xi, xi_k in zip(xis, corrected, strict=True)
+    ]
 
 
 def guaranteed_improvement(
@@ -340,6 +380,8 @@ def guaranteed_improvement(
     pessimism: float = DEFAULT_PESSIMISM,
     bootstrap: int = DEFAULT_BOOTSTRAP,
     epsilons: tuple[float, ...] = DEFAULT_EPSILONS,
+    correction: Correction = DEFAULT_CORRECTION,
+    spread: bool = DEFAULT_SPREAD,
 ) -> Improvement:
     """SigmaQ's method with the signature of the reference methods (one ξ).
 
@@ -357,18 +399,20 @@ def guaranteed_improvement(
         pessimism=pessimism,
         bootstrap=bootstrap,
         epsilons=epsilons,
+        correction=correction,
+        spread=spread,
     )[0].to_improvement()
 
 
 def _decide(
     scored: list[tuple[Candidate, NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]],
     xi: float,
+    xi_k: float,
     behaviour: NDArray[np.float64],
     visits: NDArray[np.float64],
     *,
     n_states: int,
 ) -> GuaranteedImprovement:
-    xi_k = _corrected_xi(xi, len(scored))
     ranked = [
         (
             replace(c, guaranteed=c.expected - xi_k * c.sigma),

@@ -16,6 +16,7 @@ as the redrawn rewards are the fitted means plus noise in the rewards' own units
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +25,21 @@ from core import Estimate, TransitionCounts
 from core.improvement._adjoint import policy_values
 from core.improvement._model import fit_observed, pooled_noise
 
-__all__ = ["optimism", "resample_counts"]
+__all__ = ["Optimism", "optimism", "resample_counts"]
+
+
+class Optimism(NamedTuple):
+    """The bootstrap gaps ``ΔV*(π*) − ΔV(π*)`` of a candidate, summarised (reward units).
+
+    Attributes:
+        mean: Their mean, Efron's optimism (may be < 0).
+        sd: Their standard deviation (ddof 1; 0 with fewer than two draws): the spread of the
+            claim's whole error in the bootstrap world, fixed-policy noise and selection within
+            the candidate together.
+    """
+
+    mean: float
+    sd: float
 
 
 def resample_counts(
@@ -73,8 +88,8 @@ def optimism(
     start: NDArray[np.float64],
     draws: int,
     seed: int = 0,
-) -> float:
-    """Mean over ``draws`` redrawn logs of ``ΔV*(π*) − ΔV(π*)`` (reward units, may be < 0).
+) -> Optimism:
+    """Mean and spread over ``draws`` redrawn logs of ``ΔV*(π*) − ΔV(π*)``.
 
     Args:
         counts: The log's counts.
@@ -101,4 +116,7 @@ def optimism(
         )
         true = policy_values(fitted, policy, gamma=gamma, start=start).start_value - base_old
         gaps.append(own - true)
-    return float(np.mean(gaps)) if gaps else 0.0
+    if not gaps:
+        return Optimism(0.0, 0.0)
+    sd = float(np.std(gaps, ddof=1)) if len(gaps) > 1 else 0.0
+    return Optimism(float(np.mean(gaps)), sd)

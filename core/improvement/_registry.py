@@ -11,7 +11,9 @@ from core.improvement._batch import Batch, Improvement
 from core.improvement._guaranteed import (
     DEFAULT_ALPHA,
     DEFAULT_BOOTSTRAP,
+    DEFAULT_CORRECTION,
     DEFAULT_PESSIMISM,
+    DEFAULT_SPREAD,
     guaranteed_improvement,
 )
 
@@ -37,6 +39,8 @@ def _registered(xi: float) -> Callable[..., Improvement]:
             pessimism=float(params.get("pessimism", DEFAULT_PESSIMISM)),
             bootstrap=int(params.get("bootstrap", DEFAULT_BOOTSTRAP)),
             holdout=float(params.get("holdout", 0.0)),
+            correction="max-t" if params.get("maxt", DEFAULT_CORRECTION == "max-t") else "union",
+            spread=bool(params.get("spread", DEFAULT_SPREAD)),
         )
 
     method.__doc__ = f"SigmaQ's guaranteed improvement at ξ = {xi:g} (registry entry)."
@@ -48,5 +52,7 @@ SIGMAQ_METHODS: dict[str, Callable[..., Improvement]] = {
     "sigmaq-xi2": _registered(2.0),
 }
 """SigmaQ's method for the benchmarks' registry, at ξ = 1 and 2 (other keyword arguments of
-the harness, e.g. N∧ or κ of the reference methods, are ignored; ``alpha``, ``pessimism``
-and ``holdout`` are passed on)."""
+the harness, e.g. N∧ or κ of the reference methods, are ignored; ``alpha``, ``pessimism``,
+``bootstrap`` and ``holdout`` are passed on; ``maxt=0``/``1`` selects the union-bound/max-t
+correction and ``spread=0``/``1`` the bootstrap spread in σ, for comparisons on the same
+seeds)."""

@@ -46,6 +46,7 @@ def test_the_family_scores_both_ladders_and_corrects_for_all_of_them():
         bootstrap=0,
         thresholds=(5, 50),
         epsilons=(0.5, 2.0),
+        correction="union",
     )
     eps = sorted(c.epsilon for c in res.candidates if c.epsilon is not None)
     assert eps == [0.5, 2.0]
