@@ -10,6 +10,7 @@ sweep ξ ∈ {0.5, 1, 2} (target ≤ 10 s; issue 11 measured 210 CPU-s and 3 GB 
 Run from the repository root::
 
     .venv/bin/python bench/improve_cost.py [--transitions 10000] [--side 12] [--dims 3]
+        [--correction max-t|union] [--spread on|off]
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from bench._common import peak_rss_mib, print_environment, timed2
 from bench._plant import PlantGrid
 from core.improvement import Batch, guaranteed_improvements
+from core.improvement._guaranteed import DEFAULT_CORRECTION, DEFAULT_SPREAD
 
 
 def main() -> None:
@@ -32,6 +34,13 @@ def main() -> None:
     parser.add_argument("--transitions", type=int, default=10_000)
     parser.add_argument("--side", type=int, default=12)
     parser.add_argument("--dims", type=int, default=3)
+    parser.add_argument("--correction", choices=["max-t", "union"], default=DEFAULT_CORRECTION)
+    parser.add_argument(
+        "--spread",
+        choices=["on", "off"],
+        default="on" if DEFAULT_SPREAD else "off",
+        help="σ at least the bootstrap gaps' spread",
+    )
     args = parser.parse_args()
     print_environment("SigmaQ improvement solve, 3-ξ sweep")
     plant = PlantGrid(side=args.side, dims=args.dims, n_actions=3)
@@ -41,10 +50,18 @@ def main() -> None:
     start = np.full(plant.n_states, 1.0 / plant.n_states)
     xis = [0.5, 1.0, 2.0]
     results, wall, cpu = timed2(
-        lambda: guaranteed_improvements(batch, gamma=0.95, xis=xis, start=start)
+        lambda: guaranteed_improvements(
+            batch,
+            gamma=0.95,
+            xis=xis,
+            start=start,
+            correction=args.correction,
+            spread=args.spread == "on",
+        )
     )
     print(f"{plant.n_states} cells × 3 actions, {n} transitions")
     print(f"3-ξ sweep: {wall:.2f} s wall, {cpu:.2f} s CPU, peak RSS {peak_rss_mib():.0f} MiB")
+    print(f"correction {args.correction}, spread {args.spread}")
     print(f"candidates scored: {len(results[0].candidates)}")
     for xi, res in zip(xis, results, strict=True):
         print(

@@ -17,10 +17,13 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
    standard error where that is larger), charged at their worst on the occupancy the new
    policy adds; that mass's own uncertainty enters σ. This is what keeps the bound honest
    after the choice (the optimizer's curse feeds on thin pairs).
-   ``ξ_K = Φ⁻¹(1 − (1 − Φ(ξ))/K)`` is the union-bound correction for choosing among K
-   candidates. With ``holdout > 0`` the candidates are built on one part of the log and scored
-   on the rest (time blocks or whole episodes); measured honest but weaker, hence off by
-   default.
+   ξ_K corrects for choosing among K candidates (:mod:`~core.improvement._simultaneous`):
+   the union bound ``Φ⁻¹(1 − (1 − Φ(ξ))/K)`` or the simultaneous max-t quantile of the
+   candidates' jointly normal errors (``correction=``); with ``spread`` a candidate's σ is at
+   least the spread of its bootstrap gaps, the within-candidate selection error that a fixed
+   policy's σ misses (:mod:`~core.improvement._optimism`). With ``holdout > 0`` the
+   candidates are built on one part of the log and scored on the rest (time blocks or whole
+   episodes); measured honest but weaker, hence off by default.
 4. **Verdict.** ``deploy`` the best candidate if its bound is positive; otherwise keep today's
    operation (ΔV = 0 exactly) with ``collect-more-data`` when the best candidate is expected
    to improve but cannot guarantee it (with the pairs whose data would raise its bound most),
