@@ -95,10 +95,12 @@ Correction = Literal["max-t", "union"]
 the union bound."""
 
 DEFAULT_CORRECTION: Correction = "union"
-"""The selection correction (measured: docs/decisions.md)."""
+"""The selection correction: the union bound (max-t measured: it let runs below π_b through at
+ξ = 1; docs/decisions.md, "Selection correction")."""
 
-DEFAULT_SPREAD = False
-"""Whether a candidate's σ is at least the bootstrap gaps' spread (docs/decisions.md)."""
+DEFAULT_SPREAD = True
+"""A candidate's σ is at least the spread of its bootstrap gaps: measured to meet the ξ = 2
+honesty target on Wet Chicken that the union bound alone missed (docs/decisions.md)."""
 
 _TOP_PAIRS = 10
 _HOLDOUT_BLOCKS = 10

@@ -6,7 +6,9 @@ policy contains. The bootstrap repeats the construction on logs drawn from the f
 itself (each pair's N transitions redrawn over its observed successors, each triple's mean
 reward redrawn with the pooled noise) and measures, per draw, how much the redrawn model
 believes of its own greedy candidate beyond what the fitted model gives that candidate:
-``E*[ΔV*(π*) − ΔV(π*)]`` (Efron's optimism). It is subtracted from the candidate's E[ΔV].
+``E*[ΔV*(π*) − ΔV(π*)]`` (Efron's optimism). It is subtracted from the candidate's E[ΔV], and
+the gaps' standard deviation is a floor under its σ (the selection within the candidate adds
+error that a fixed policy's σ does not contain).
 
 Row totals N(s, a) are kept, so a candidate's N∧ bootstraps the same pairs in every draw.
 Draws use a fixed seed: the result is a function of the log (and shift/scale-equivariant,
