@@ -1,8 +1,8 @@
 """Artifacts on storage named by a URL: the local data directory, or any fsspec filesystem.
 
 ``SIGMAQ_ARTIFACTS_URL`` names where artifacts live: unset, the data directory (the local
-default, written by :mod:`service.atomic`); otherwise an fsspec URL — ``file:///shared/sigmaq``
-on a shared volume, ``s3://bucket/prefix`` on an object store, ``memory://`` in tests.
+default, written by :mod:`service.atomic`); otherwise a local path or an fsspec URL —
+``file:///shared/sigmaq`` on a shared volume, ``s3://bucket/prefix`` on an object store.
 
 The guarantee is the local one: a reader sees no artifact or the complete one, never a part.
 
@@ -15,13 +15,20 @@ The guarantee is the local one: a reader sees no artifact or the complete one, n
   committed only after every artifact is published (:mod:`service.tasks`): that row is the
   commit marker, so an artifact without a row (a crash in between) is an orphan, never read.
   Temp keys a crash leaves behind are removed by :meth:`ArtifactStore.remove_temp_files`.
+
+The numerics read npz and Parquet files from a path. On a remote store those are copies in a
+read cache, ``<data_dir>/cache/<key>``. Artifacts are written once under ids that are never
+reused, so a cached copy never goes stale; it is dropped with its resource (on this node; other
+nodes drop theirs at their next start, and nothing reads a copy without a row).
 """
 
 from __future__ import annotations
 
-import io
+import contextlib
 import json
 import secrets
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,24 +39,43 @@ from numpy.typing import NDArray
 
 from service import atomic
 
-__all__ = ["ArtifactStore"]
+__all__ = ["CACHE", "ArtifactStore"]
+
+CACHE = "cache"
+"""The read cache's folder in the data directory (used only when the store is remote)."""
 
 
 class ArtifactStore:
     """Reads and writes artifacts by key (``"models/md_…/arrays.npz"``) under one root.
 
+    Two stores are equal when they have the same URL and data directory (readers cache parsed
+    artifacts per store).
+
     Args:
         url: An fsspec URL or a local path; ``None`` for ``data_dir``.
-        data_dir: The local default.
+        data_dir: The local default, and the home of the read cache of a remote store.
     """
 
     def __init__(self, url: str | None, data_dir: Path) -> None:
         if url is None:
             url = str(data_dir)
         self.url = url
+        self.data_dir = data_dir
         self.fs, root = fsspec.core.url_to_fs(url)
         self.root = root.rstrip("/")
         self.local = isinstance(self.fs, LocalFileSystem)
+        self.cache = data_dir / CACHE
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ArtifactStore):
+            return NotImplemented
+        return (self.url, self.data_dir) == (other.url, other.data_dir)
+
+    def __hash__(self) -> int:
+        return hash((self.url, self.data_dir))
+
+    def __repr__(self) -> str:
+        return f"ArtifactStore({self.url!r})"
 
     def _full(self, key: str) -> str:
         parts = key.split("/")
@@ -58,21 +84,46 @@ class ArtifactStore:
             raise ValueError(msg)
         return f"{self.root}/{key}"
 
+    def _temp_key(self, full: str) -> str:
+        folder, _, name = full.rpartition("/")
+        return f"{folder}/{atomic.TEMP_PREFIX}{secrets.token_hex(6)}-{name}"
+
+    def _publish(self, full: str, upload: Any) -> None:
+        # upload(tmp) puts the bytes under the temp key; mv publishes them.
+        tmp = self._temp_key(full)
+        try:
+            upload(tmp)
+            self.fs.mv(tmp, full)
+        except BaseException:
+            if self.fs.exists(tmp):
+                self.fs.rm_file(tmp)
+            raise
+
     def write_bytes(self, key: str, data: bytes) -> None:
         """Publish ``data`` under ``key`` atomically (see the module docstring)."""
         full = self._full(key)
         if self.local:
             atomic.write_bytes(Path(full), data)
             return
-        folder, _, name = full.rpartition("/")
-        tmp = f"{folder}/{atomic.TEMP_PREFIX}{secrets.token_hex(6)}-{name}"
-        try:
-            self.fs.pipe_file(tmp, data)
-            self.fs.mv(tmp, full)
-        except BaseException:
-            if self.fs.exists(tmp):
-                self.fs.rm_file(tmp)
-            raise
+        self._publish(full, lambda tmp: self.fs.pipe_file(tmp, data))
+
+    @contextlib.contextmanager
+    def writing(self, key: str) -> Iterator[Path]:
+        """Yield a local temp path; on a clean exit, publish its file under ``key`` atomically.
+
+        For writers that want a file name (pyarrow, numpy, an upload's stream). On a remote
+        store the file is then kept as the read cache's copy (the next reader is near). If the
+        block raises, nothing is published and the temp file is removed.
+        """
+        full = self._full(key)
+        if self.local:
+            with atomic.atomic_path(Path(full)) as tmp:
+                yield tmp
+            return
+        cached = self.cache / key
+        with atomic.atomic_path(cached) as tmp:
+            yield tmp
+            self._publish(full, lambda temp_key: self.fs.put_file(str(tmp), temp_key))
 
     def write_json(self, key: str, value: Any) -> None:
         """Publish ``value`` as compact JSON (sorted keys, NaN rejected), as service.atomic does."""
@@ -85,9 +136,8 @@ class ArtifactStore:
             if np.asarray(array).dtype.hasobject:
                 msg = f"array {name!r} has dtype object, which cannot be stored without pickle"
                 raise TypeError(msg)
-        buffer = io.BytesIO()
-        np.savez(buffer, allow_pickle=False, **arrays)
-        self.write_bytes(key, buffer.getvalue())
+        with self.writing(key) as tmp, open(tmp, "xb") as fh:
+            np.savez(fh, allow_pickle=False, **arrays)
 
     def read_bytes(self, key: str) -> bytes:
         """The artifact's bytes.
@@ -98,22 +148,65 @@ class ArtifactStore:
         data: bytes = self.fs.cat_file(self._full(key))
         return data
 
+    def local_path(self, key: str) -> Path:
+        """A local file with the artifact's bytes: the artifact itself, or its cached copy.
+
+        Raises:
+            FileNotFoundError: No artifact under ``key``.
+        """
+        full = self._full(key)
+        if self.local:
+            return Path(full)
+        cached = self.cache / key
+        if not cached.is_file():
+            with atomic.atomic_path(cached) as tmp:
+                self.fs.get_file(full, str(tmp))
+        return cached
+
+    def stamp(self, key: str) -> str:
+        """What identifies the artifact's current bytes without reading them (for ETags).
+
+        Raises:
+            FileNotFoundError: No artifact under ``key``.
+        """
+        full = self._full(key)
+        if self.local:
+            stat = Path(full).stat()
+            return f"{stat.st_size}:{stat.st_mtime_ns}"
+        info = self.fs.info(full)
+        version = info.get("ETag") or info.get("LastModified") or info.get("mtime") or ""
+        return f"{info['size']}:{version}"
+
     def exists(self, key: str) -> bool:
         """Whether an artifact is published under ``key``."""
         return bool(self.fs.exists(self._full(key)))
 
+    def names(self, prefix: str) -> list[str]:
+        """The names directly under ``prefix`` (a folder), sorted; none if there is none."""
+        full = self._full(prefix)
+        if not self.fs.isdir(full):
+            return []
+        return sorted(p.rstrip("/").rpartition("/")[2] for p in self.fs.ls(full, detail=False))
+
     def delete(self, prefix: str) -> None:
-        """Remove every artifact under ``prefix`` (a resource's folder); nothing there is fine."""
+        """Remove every artifact under ``prefix`` (a folder or one key), and its cached copy."""
         full = self._full(prefix)
         if self.fs.exists(full):
             self.fs.rm(full, recursive=True)
+        if not self.local:
+            cached = self.cache / prefix
+            if cached.is_dir():
+                shutil.rmtree(cached, ignore_errors=True)
+            elif cached.exists():
+                cached.unlink(missing_ok=True)
 
     def remove_temp_files(self) -> int:
-        """Delete the temp keys that interrupted writes left; return how many."""
+        """Delete the temp keys that interrupted writes left (and the cache's); return how many."""
         if self.local:
             return atomic.remove_temp_files(Path(self.root))
+        removed = atomic.remove_temp_files(self.cache) if self.cache.is_dir() else 0
         if not self.fs.exists(self.root):
-            return 0
+            return removed
         leftovers = [
             path
             for path in self.fs.find(self.root)
@@ -121,4 +214,4 @@ class ArtifactStore:
         ]
         for path in leftovers:
             self.fs.rm_file(path)
-        return len(leftovers)
+        return removed + len(leftovers)

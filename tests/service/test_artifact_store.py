@@ -71,3 +71,66 @@ def test_keys_cannot_leave_the_root(store, key):
 def test_object_arrays_are_refused(store):
     with pytest.raises(TypeError, match="without pickle"):
         store.write_npz("m/a.npz", {"x": np.array([object()])})
+
+
+def test_a_file_written_under_a_name_is_published_whole(store):
+    with store.writing("datasets/ds_0/table.parquet") as tmp:
+        tmp.write_bytes(b"rows")
+        # Not visible before the block ends.
+        assert not store.exists("datasets/ds_0/table.parquet")
+    assert store.read_bytes("datasets/ds_0/table.parquet") == b"rows"
+    assert store.local_path("datasets/ds_0/table.parquet").read_bytes() == b"rows"
+
+
+def test_a_failed_block_publishes_nothing(store):
+    with (
+        pytest.raises(RuntimeError, match="parse failed"),
+        store.writing("datasets/ds_1/table") as tmp,
+    ):
+        tmp.write_bytes(b"half")
+        raise RuntimeError("parse failed")
+    assert not store.exists("datasets/ds_1/table")
+    assert [p for p in store.fs.find(store.root) if "ds_1" in p] == []
+    assert not list(store.cache.rglob("*table*"))
+
+
+def test_a_remote_artifact_is_read_through_the_cache_and_deleted_with_it(tmp_path):
+    root = f"/sigmaq-{secrets.token_hex(4)}"
+    writer = ArtifactStore(f"memory://{root}", tmp_path / "writer")
+    reader = ArtifactStore(f"memory://{root}", tmp_path / "reader")
+    writer.write_npz("models/md_0/arrays.npz", {"x": np.arange(3)})
+    path = reader.local_path("models/md_0/arrays.npz")
+    assert path == tmp_path / "reader" / "cache" / "models" / "md_0" / "arrays.npz"
+    with np.load(path) as back:
+        np.testing.assert_array_equal(back["x"], [0, 1, 2])
+    # The writer kept the file it published as its own cached copy.
+    assert (tmp_path / "writer" / "cache" / "models" / "md_0" / "arrays.npz").is_file()
+    reader.delete("models/md_0")
+    assert not path.exists()
+    assert not writer.exists("models/md_0/arrays.npz")
+    fsspec.filesystem("memory").rm(root, recursive=True)
+
+
+def test_names_list_one_folder(store):
+    assert store.names("datasets") == []
+    store.write_bytes("datasets/ds_b/source", b"1")
+    store.write_bytes("datasets/ds_a/source", b"2")
+    store.write_bytes("datasets/ds_a/table.parquet", b"3")
+    assert store.names("datasets") == ["ds_a", "ds_b"]
+    assert store.names("datasets/ds_a") == ["source", "table.parquet"]
+
+
+def test_the_stamp_changes_with_the_bytes(store):
+    store.write_bytes("datasets/ds_0/table.parquet", b"one")
+    first = store.stamp("datasets/ds_0/table.parquet")
+    assert first.startswith("3:")
+    store.write_bytes("datasets/ds_0/table.parquet", b"three")
+    assert store.stamp("datasets/ds_0/table.parquet").startswith("5:")
+    with pytest.raises(FileNotFoundError):
+        store.stamp("datasets/ds_9/table.parquet")
+
+
+def test_stores_are_equal_by_url_and_data_dir(tmp_path):
+    assert ArtifactStore(None, tmp_path) == ArtifactStore(None, tmp_path)
+    assert hash(ArtifactStore(None, tmp_path)) == hash(ArtifactStore(None, tmp_path))
+    assert ArtifactStore(None, tmp_path) != ArtifactStore("memory://x", tmp_path)
