@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from service.artifact_store import ArtifactStore
 from service.errors import problem
 from service.store import Store
 
@@ -50,13 +51,14 @@ class WorkerContext:
 
     Attributes:
         db_path: The metadata database: the SQLite file, or a database URL.
-        data_dir: The artifact directory.
+        data_dir: The data directory (the artifacts' when ``artifacts_url`` is unset).
         chunk_rows: Rows per chunk when reading and fitting logs.
         max_cells: Largest grid (number of cells) a model may have.
         progress_interval: Seconds between progress writes (and cancellation checks).
         ingest_memory_bytes: Address space an ingest job may add to its worker process.
         ingest_seconds: Wall-clock limit of parsing one upload.
         keep_failed_uploads: Keep the upload of a dataset whose parse failed.
+        artifacts_url: ``SIGMAQ_ARTIFACTS_URL`` (``None``: the data directory).
     """
 
     db_path: Path | str
@@ -67,6 +69,12 @@ class WorkerContext:
     ingest_memory_bytes: int | None = None
     ingest_seconds: float | None = None
     keep_failed_uploads: bool = False
+    artifacts_url: str | None = None
+
+    @property
+    def artifacts(self) -> ArtifactStore:
+        """The artifact store the jobs read and write."""
+        return ArtifactStore(self.artifacts_url, self.data_dir)
 
 
 class ProgressReporter:

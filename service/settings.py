@@ -6,6 +6,7 @@ passing them as keyword arguments (init arguments win over the environment in py
 
 from __future__ import annotations
 
+import functools
 import ipaddress
 import tempfile
 from pathlib import Path
@@ -13,6 +14,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from service.artifact_store import ArtifactStore
 
 __all__ = ["Settings", "is_loopback"]
 
@@ -42,6 +45,15 @@ class Settings(BaseSettings):
     data_dir: Path = Field(
         default=Path("data"),
         description="Directory for the SQLite database and the artifacts (created if missing).",
+    )
+    artifacts_url: str | None = Field(
+        default=None,
+        min_length=1,
+        description=(
+            "Where the artifacts (uploads, tables, models, reports) live: unset for the data "
+            "directory; a local path, file:///shared/path, or an fsspec URL such as "
+            "s3://bucket/prefix (the 's3' extra) for several nodes sharing one store."
+        ),
     )
     database_url: SecretStr | None = Field(
         default=None,
@@ -201,6 +213,16 @@ class Settings(BaseSettings):
         return path
 
     @model_validator(mode="after")
+    def _artifacts_reachable(self) -> Settings:
+        # Fail at start, not at the first upload: an unknown protocol or a missing extra.
+        try:
+            self.artifacts  # noqa: B018
+        except (ImportError, ValueError) as err:
+            msg = f"SIGMAQ_ARTIFACTS_URL {self.artifacts_url!r} cannot be opened: {err}"
+            raise ValueError(msg) from None
+        return self
+
+    @model_validator(mode="after")
     def _heartbeat_within_lease(self) -> Settings:
         # Two missed heartbeats must not yet expire a lease: a busy node is not a dead one.
         if self.heartbeat_seconds * 2 >= self.lease_seconds:
@@ -227,6 +249,11 @@ class Settings(BaseSettings):
             msg = "SIGMAQ_EXECUTOR=dask needs the scheduler's address in SIGMAQ_DASK_SCHEDULER"
             raise ValueError(msg)
         return self
+
+    @functools.cached_property
+    def artifacts(self) -> ArtifactStore:
+        """The artifact store: ``artifacts_url``, or the data directory when it is unset."""
+        return ArtifactStore(self.artifacts_url, self.data_dir)
 
     @property
     def db_path(self) -> Path:

@@ -115,3 +115,23 @@ def test_a_data_directory_that_is_a_file_fails_fast(tmp_path: Path) -> None:
 )
 def test_loopback_hosts_are_recognised(host: str, expected: bool) -> None:
     assert is_loopback(host) is expected
+
+
+def test_artifacts_default_to_the_data_directory(tmp_path: Path) -> None:
+    artifacts = Settings(data_dir=tmp_path).artifacts
+    assert artifacts.local
+    assert artifacts.root == str(tmp_path.resolve())
+
+
+def test_the_artifacts_url_comes_from_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SIGMAQ_ARTIFACTS_URL", f"file://{tmp_path}/shared")
+    artifacts = Settings(data_dir=tmp_path / "d").artifacts
+    assert artifacts.local
+    assert artifacts.root == f"{tmp_path}/shared"
+
+
+def test_an_artifacts_url_of_an_unknown_protocol_fails_fast(tmp_path: Path) -> None:
+    with pytest.raises(ValidationError, match="SIGMAQ_ARTIFACTS_URL 'nosuch://x' cannot be"):
+        Settings(data_dir=tmp_path, artifacts_url="nosuch://x")
