@@ -84,7 +84,9 @@ class ActFastPath:
         try:
             await authenticate(Request(scope))
             request = ActRequest.model_validate(json.loads(body))
-            actions = solving.policy_actions(self.store, self.settings.data_dir, policy_id, request)
+            actions = solving.policy_actions(
+                self.store, self.settings.artifacts, policy_id, request
+            )
         except Exception:
             # Whatever failed, the route fails the same way and answers it (see above).
             return None

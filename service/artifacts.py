@@ -1,6 +1,8 @@
-"""Where artifacts live in the data directory, and start-up housekeeping.
+"""Where artifacts live in the artifact store, and start-up housekeeping.
 
-Layout (one directory per resource, named by its random id; client file names are never used):
+Layout (one folder per resource, named by its random id; client file names are never used),
+in the data directory by default, else under ``SIGMAQ_ARTIFACTS_URL``
+(:class:`~service.artifact_store.ArtifactStore`) with the same keys:
 
     <data_dir>/sigmaq.sqlite3                  metadata (service.store)
     <data_dir>/datasets/<ds_id>/source         the upload, byte for byte
@@ -14,9 +16,8 @@ from __future__ import annotations
 
 import re
 import shutil
-from pathlib import Path
 
-from service.atomic import remove_temp_files
+from service.artifact_store import ArtifactStore
 from service.resources import KINDS, Kind
 
 __all__ = [
@@ -26,7 +27,7 @@ __all__ = [
     "SOURCE",
     "TABLE",
     "remove_orphans",
-    "resource_dir",
+    "resource_key",
 ]
 
 SOURCE = "source"
@@ -38,8 +39,8 @@ REPORT = "report.json"
 _HEX_ID = re.compile(r"^([a-z]{2})_[0-9a-f]{16}$")
 
 
-def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
-    """The directory of one resource's artifacts.
+def resource_key(kind: Kind, resource_id: str, name: str | None = None) -> str:
+    """The store key of one resource's folder (``"models/md_…"``), or of its file ``name``.
 
     Raises:
         ValueError: ``resource_id`` is not an id SigmaQ makes (never a path from a client).
@@ -49,22 +50,25 @@ def resource_dir(data_dir: Path, kind: Kind, resource_id: str) -> Path:
     if match is None or match[1] != spec.prefix:
         msg = f"{kind} id must look like '{spec.prefix}_' + 16 hex digits, got {resource_id!r}"
         raise ValueError(msg)
-    return data_dir / spec.plural / resource_id
+    folder = f"{spec.plural}/{resource_id}"
+    return folder if name is None else f"{folder}/{name}"
 
 
-def remove_orphans(data_dir: Path, known_ids: set[str]) -> int:
-    """Delete leftover temp files and resource directories without a row; return the count.
+def remove_orphans(artifacts: ArtifactStore, known_ids: set[str]) -> int:
+    """Delete leftover temp files and resource folders without a row; return the count.
 
-    A directory without a row is what a crash leaves between writing artifacts and committing
-    the row (or during a delete), so it holds nothing that was acknowledged.
+    A folder without a row is what a crash leaves between writing artifacts and committing
+    the row (or during a delete), so it holds nothing that was acknowledged. On a remote store
+    the read cache's copies without a row go too.
     """
-    removed = remove_temp_files(data_dir)
+    removed = artifacts.remove_temp_files()
     for sub in (k.plural for k in KINDS.values()):
-        parent = data_dir / sub
-        if not parent.is_dir():
-            continue
-        for entry in parent.iterdir():
-            if entry.is_dir() and entry.name not in known_ids:
-                shutil.rmtree(entry, ignore_errors=True)
+        for name in artifacts.names(sub):
+            if name not in known_ids:
+                artifacts.delete(f"{sub}/{name}")
                 removed += 1
+        parent = artifacts.cache / sub
+        for entry in parent.iterdir() if not artifacts.local and parent.is_dir() else ():
+            if entry.name not in known_ids:
+                shutil.rmtree(entry, ignore_errors=True)
     return removed

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
 from typing import Any
 
-from service.artifacts import resource_dir
+from service.artifact_store import ArtifactStore
+from service.artifacts import resource_key
 from service.errors import Conflict, NotFound, problem_from_exception
 from service.executor import JobExecutor
 from service.resources import KINDS
@@ -124,7 +123,7 @@ def require_ready(store: Store, kind: Kind, resource_id: str, *, purpose: str) -
 def delete_resource(
     store: Store,
     executor: JobExecutor,
-    data_dir: Path,
+    artifacts: ArtifactStore,
     kind: Kind,
     resource_id: str,
     *,
@@ -154,5 +153,5 @@ def delete_resource(
                 executor.cancel(item.job_id)
     store.delete([item.id for item in doomed])
     for item in doomed:
-        shutil.rmtree(resource_dir(data_dir, item.kind, item.id), ignore_errors=True)
+        artifacts.delete(resource_key(item.kind, item.id))
     return [item.id for item in doomed]

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 from core.pipeline import FittedModel
 from service import catalog
+from service.artifact_store import ArtifactStore
 from service.deps import Page
 from service.schemas import CellCoverage, CellsCoverage
 from service.store import Store
@@ -17,14 +17,16 @@ __all__ = ["model_coverage"]
 
 # Stored models never change and ids are never reused: keep a few parsed ones for paging.
 @functools.lru_cache(maxsize=4)
-def _model(data_dir: Path, model_id: str) -> FittedModel:
-    return load_model(data_dir, model_id)
+def _model(artifacts: ArtifactStore, model_id: str) -> FittedModel:
+    return load_model(artifacts, model_id)
 
 
-def model_coverage(store: Store, data_dir: Path, model_id: str, page: Page) -> CellsCoverage:
+def model_coverage(
+    store: Store, artifacts: ArtifactStore, model_id: str, page: Page
+) -> CellsCoverage:
     """A page of cells with their visits per action, in cell-id order."""
     catalog.require_ready(store, "model", model_id, purpose="to read its coverage")
-    model = _model(data_dir, model_id)
+    model = _model(artifacts, model_id)
     grid, pairs = model.grid, model.coverage.pair_visits
     cells = range(page.offset, min(page.offset + page.limit, grid.n_cells))
     data = [

@@ -48,7 +48,7 @@ def run_dask_job(context: WorkerContext, job_id: str) -> None:
         error = worker_died(job_id, "the scheduler re-ran the job on another worker")
         if store.complete_job(job_id, "failed", error=error):
             keep = context.keep_failed_uploads
-            discard_failed(context.data_dir, job.kind, job.target_id, keep_upload=keep)
+            discard_failed(context.artifacts, job.kind, job.target_id, keep_upload=keep)
         return
     run_job(context, job_id)
 

@@ -16,7 +16,8 @@ import pyarrow.parquet as pq
 from fastapi import Response
 from fastapi.responses import FileResponse, StreamingResponse
 
-from service.artifacts import TABLE, resource_dir
+from service.artifact_store import ArtifactStore
+from service.artifacts import TABLE, resource_key
 from service.etags import etag_of, matches, not_modified
 from service.policy_exports import PARQUET_MEDIA_TYPE
 
@@ -45,22 +46,22 @@ def _csv_chunks(path: Path) -> Iterator[bytes]:
 
 
 def dataset_table(
-    data_dir: Path, dataset_id: str, fmt: TableFormat, if_none_match: str | None
+    artifacts: ArtifactStore, dataset_id: str, fmt: TableFormat, if_none_match: str | None
 ) -> Response:
     """The dataset's table as a download (``Content-Disposition: attachment``), or a 304.
 
     Args:
-        data_dir: The service's data directory.
+        artifacts: The service's artifact store.
         dataset_id: A parsed (ready) dataset.
         fmt: ``parquet`` (the canonical file, byte for byte) or ``csv`` (the same columns).
         if_none_match: The request's ``If-None-Match`` header, if any.
     """
-    path = resource_dir(data_dir, "dataset", dataset_id) / TABLE
-    stat = path.stat()
+    key = resource_key("dataset", dataset_id, TABLE)
     # The file is written once; its id, size and time identify it without reading it.
-    etag = etag_of(f"{dataset_id}:{stat.st_size}:{stat.st_mtime_ns}:{fmt}".encode())
+    etag = etag_of(f"{dataset_id}:{artifacts.stamp(key)}:{fmt}".encode())
     if matches(if_none_match, etag):
         return not_modified(etag)
+    path = artifacts.local_path(key)
     name = f"{dataset_id}.{fmt}"
     if fmt == "parquet":
         return FileResponse(

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import shutil
-
 from starlette.concurrency import run_in_threadpool
 
 from core.errors import SpecError
 from core.grid import check_cell_count
 from core.spec import GridMismatch, GridSpec, LogSpec
 from service import catalog
-from service.artifacts import resource_dir
+from service.artifacts import resource_key
 from service.documents import DatasetRequest, ModelRequest
 from service.executor import JobExecutor
 from service.job_context import WorkerContext
@@ -88,5 +86,5 @@ async def accept_model(
             summary=summary,
         )
     except BaseException:
-        shutil.rmtree(resource_dir(settings.data_dir, "model", model_id), ignore_errors=True)
+        settings.artifacts.delete(resource_key("model", model_id))
         raise

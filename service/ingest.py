@@ -6,16 +6,13 @@ A small upload is parsed before the request answers, by :class:`~service.inline_
 
 from __future__ import annotations
 
-import shutil
-
 from pydantic import ValidationError
 from starlette.requests import Request
 
 from core.errors import SpecError
 from core.spec import LogSpec, format_validation_error, parse_document
 from service import catalog
-from service.artifacts import SOURCE, resource_dir
-from service.atomic import atomic_path
+from service.artifacts import SOURCE, resource_key
 from service.documents import DatasetRequest
 from service.errors import UnprocessableRequest
 from service.executor import JobExecutor
@@ -75,18 +72,18 @@ async def accept_dataset(
 ) -> ResourceRow:
     """Store an uploaded log as a new dataset and parse it (inline when small, else a job).
 
-    The upload streams into a temp file in the dataset's directory and is published as
-    ``source`` once complete; the row is inserted only after that (and, when parsed inline,
-    after the canonical table is in place). Any failure removes the directory.
+    The upload streams into a local temp file (the upload limits apply there) and is published
+    in the artifact store as ``source`` once complete; the row is inserted only after that
+    (and, when parsed inline, after the canonical table is in place). Any failure removes the
+    dataset's artifacts.
 
     Returns:
         The new row: ``ready`` with its summary, or ``processing`` with a queued job.
     """
     dataset_id = new_id("dataset")
-    directory = resource_dir(settings.data_dir, "dataset", dataset_id)
-    directory.mkdir(parents=True)
+    artifacts = settings.artifacts
     try:
-        with atomic_path(directory / SOURCE) as tmp:
+        with artifacts.writing(resource_key("dataset", dataset_id, SOURCE)) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             spec = _log_spec(upload, settings.max_record_bytes)
         document = DatasetRequest(spec=spec, size_bytes=upload.size)
@@ -101,7 +98,7 @@ async def accept_dataset(
                 summary=summary,
             )
     except BaseException:
-        shutil.rmtree(directory, ignore_errors=True)
+        artifacts.delete(resource_key("dataset", dataset_id))
         raise
     return catalog.create_with_job(
         store,

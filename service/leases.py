@@ -17,9 +17,9 @@ from __future__ import annotations
 import logging
 import secrets
 import threading
-from pathlib import Path
 from typing import Any
 
+from service.artifact_store import ArtifactStore
 from service.errors import problem
 from service.leftovers import discard_interrupted
 from service.store import Store
@@ -48,12 +48,12 @@ def node_lost(owner: str | None, heartbeat_at: str | None) -> dict[str, Any]:
     )
 
 
-def expire_and_discard(store: Store, data_dir: Path) -> list[str]:
+def expire_and_discard(store: Store, artifacts: ArtifactStore) -> list[str]:
     """Fail the jobs whose lease ran out, and remove their model and policy artifacts."""
     failed = store.expire_leases(node_lost)
     if failed:
         logger.warning("failed %d job(s) of stopped node(s): %s", len(failed), failed)
-        discard_interrupted(store, data_dir, failed)
+        discard_interrupted(store, artifacts, failed)
     return failed
 
 
@@ -62,13 +62,13 @@ class LeaseKeeper:
 
     Args:
         store: The node's store (its ``node_id`` and ``lease_seconds`` are the lease's).
-        data_dir: The artifact directory (shared by the nodes).
+        artifacts: The artifact store (shared by the nodes).
         heartbeat_seconds: Seconds between two beats.
     """
 
-    def __init__(self, store: Store, data_dir: Path, heartbeat_seconds: float) -> None:
+    def __init__(self, store: Store, artifacts: ArtifactStore, heartbeat_seconds: float) -> None:
         self._store = store
-        self._data_dir = data_dir
+        self._artifacts = artifacts
         self._interval = heartbeat_seconds
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sigmaq-leases", daemon=True)
@@ -76,7 +76,7 @@ class LeaseKeeper:
     def beat(self) -> None:
         """Renew this node's leases, then fail the jobs of nodes whose leases ran out."""
         self._store.renew_leases()
-        expire_and_discard(self._store, self._data_dir)
+        expire_and_discard(self._store, self._artifacts)
 
     def _run(self) -> None:
         while not self._stop.wait(self._interval):

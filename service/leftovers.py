@@ -1,4 +1,4 @@
-"""What a failed or cancelled job leaves in the data directory (docs/decisions.md, "Leftovers").
+"""What a failed or cancelled job leaves in the artifact store (docs/decisions.md, "Leftovers").
 
 A failed resource is never served: only its row and the job's error stay, so that the client
 can read why it failed. Its artifacts go:
@@ -15,38 +15,31 @@ the interrupted jobs but keeps an interrupted dataset's upload (the crash tests 
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
-
-from service.artifacts import SOURCE, resource_dir
+from service.artifact_store import ArtifactStore
+from service.artifacts import SOURCE, resource_key
 from service.resources import TARGET_KIND
 from service.store import Store
 
 __all__ = ["discard_failed", "discard_interrupted"]
 
 
-def discard_failed(data_dir: Path, job_kind: str, target_id: str, *, keep_upload: bool) -> None:
+def discard_failed(
+    artifacts: ArtifactStore, job_kind: str, target_id: str, *, keep_upload: bool
+) -> None:
     """Remove the artifacts of the target of a job that failed or was cancelled."""
     kind = TARGET_KIND[job_kind]
-    directory = resource_dir(data_dir, kind, target_id)
+    folder = resource_key(kind, target_id)
     if kind == "dataset" and keep_upload:
-        for entry in directory.iterdir() if directory.is_dir() else ():
-            if entry.name != SOURCE:
-                _remove(entry)
+        for name in artifacts.names(folder):
+            if name != SOURCE:
+                artifacts.delete(f"{folder}/{name}")
         return
-    shutil.rmtree(directory, ignore_errors=True)
+    artifacts.delete(folder)
 
 
-def discard_interrupted(store: Store, data_dir: Path, job_ids: list[str]) -> None:
+def discard_interrupted(store: Store, artifacts: ArtifactStore, job_ids: list[str]) -> None:
     """Remove the model and policy artifacts of jobs that restart recovery failed."""
     for job_id in job_ids:
         job = store.get_job(job_id)
         if job is not None and TARGET_KIND[job.kind] != "dataset":
-            shutil.rmtree(resource_dir(data_dir, TARGET_KIND[job.kind], job.target_id), True)
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        path.unlink(missing_ok=True)
+            artifacts.delete(resource_key(TARGET_KIND[job.kind], job.target_id))

@@ -95,14 +95,14 @@ def create_app(settings: Settings) -> FastAPI:
         failed = store.recover(INTERRUPTED, owner_node=node_id)
     if failed:
         logger.warning("marked %d interrupted job(s) as failed: %s", len(failed), failed)
-        discard_interrupted(store, settings.data_dir, failed)
+        discard_interrupted(store, settings.artifacts, failed)
     keeper: LeaseKeeper | None = None
     if store.is_sqlite:
-        remove_orphans(settings.data_dir, store.all_ids())
+        remove_orphans(settings.artifacts, store.all_ids())
     else:
-        # A live node's uploads in progress look like orphans: leave the shared dir alone.
-        expire_and_discard(store, settings.data_dir)
-        keeper = LeaseKeeper(store, settings.data_dir, settings.heartbeat_seconds)
+        # A live node's uploads in progress look like orphans: leave the shared store alone.
+        expire_and_discard(store, settings.artifacts)
+        keeper = LeaseKeeper(store, settings.artifacts, settings.heartbeat_seconds)
     context = WorkerContext(
         db_path=settings.database,
         data_dir=settings.data_dir,
@@ -111,6 +111,7 @@ def create_app(settings: Settings) -> FastAPI:
         ingest_memory_bytes=settings.ingest_memory_bytes,
         ingest_seconds=settings.ingest_seconds,
         keep_failed_uploads=settings.keep_failed_uploads,
+        artifacts_url=settings.artifacts_url,
     )
     metrics = Metrics(store)
     executor = make_executor(

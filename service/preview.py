@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from service.artifacts import TABLE, resource_dir
+from service.artifact_store import ArtifactStore
+from service.artifacts import TABLE, resource_key
 from service.schemas import Preview
 
 __all__ = ["preview_table"]
@@ -20,12 +20,13 @@ def _cell(value: float | int | bool | None) -> float | int | bool | None:
     return value
 
 
-def preview_table(data_dir: Path, dataset_id: str, rows: int) -> Preview:
+def preview_table(artifacts: ArtifactStore, dataset_id: str, rows: int) -> Preview:
     """The first ``rows`` rows (NaN shown as null) and the table's total row count.
 
     Reads only as many row groups as needed, never the whole table.
     """
-    with pq.ParquetFile(resource_dir(data_dir, "dataset", dataset_id) / TABLE) as parquet:
+    path = artifacts.local_path(resource_key("dataset", dataset_id, TABLE))
+    with pq.ParquetFile(path) as parquet:
         total = parquet.metadata.num_rows
         columns = parquet.schema_arrow.names
         batch = next(parquet.iter_batches(batch_size=rows), None)

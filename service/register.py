@@ -18,7 +18,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from core.spec import LogSpec
 from service import catalog
-from service.artifacts import resource_dir
 from service.documents import DatasetRequest
 from service.errors import ServiceError, UnprocessableRequest
 from service.executor import JobExecutor
@@ -115,7 +114,6 @@ def register_dataset(
         paths=[str(f) for f in files],
     )
     dataset_id = new_id("dataset")
-    resource_dir(settings.data_dir, "dataset", dataset_id).mkdir(parents=True)
     return catalog.create_with_job(
         store,
         executor,

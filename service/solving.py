@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 from core.errors import SpecError
 from core.grid import Grid
@@ -13,6 +12,7 @@ from core.serving import Suggestion
 from core.spec import StatesStart
 from service import catalog
 from service.act_schemas import ActionsPublic, ActRequest, ActResult
+from service.artifact_store import ArtifactStore
 from service.documents import ModelRequest, PolicyRequest
 from service.errors import Conflict
 from service.executor import JobExecutor
@@ -53,19 +53,23 @@ def accept_policy(body: PolicyCreate, *, store: Store, executor: JobExecutor) ->
 # Reports and grids never change once written and ids are never reused, so parsed copies can
 # be kept; a few suffice for clients that call act in a loop on the same policy.
 @functools.lru_cache(maxsize=8)
-def _report(data_dir: Path, policy_id: str) -> Report:
-    return load_report(data_dir, policy_id)
+def _report(artifacts: ArtifactStore, policy_id: str) -> Report:
+    return load_report(artifacts, policy_id)
 
 
 @functools.lru_cache(maxsize=8)
-def _grid(data_dir: Path, model_id: str) -> Grid:
-    return load_grid(data_dir, model_id)
+def _grid(artifacts: ArtifactStore, model_id: str) -> Grid:
+    return load_grid(artifacts, model_id)
 
 
 @functools.lru_cache(maxsize=32)
-def _lookup(data_dir: Path, policy_id: str, model_id: str, xi: float | None) -> PolicyLookup:
+def _lookup(
+    artifacts: ArtifactStore, policy_id: str, model_id: str, xi: float | None
+) -> PolicyLookup:
     # The arrays of one solution: act then costs a grid lookup, not a walk over the cells.
-    return PolicyLookup.from_report(_report(data_dir, policy_id), _grid(data_dir, model_id), xi=xi)
+    return PolicyLookup.from_report(
+        _report(artifacts, policy_id), _grid(artifacts, model_id), xi=xi
+    )
 
 
 def _ready(store: Store, policy_id: str) -> ResourceRow:
@@ -86,37 +90,39 @@ def _ready(store: Store, policy_id: str) -> ResourceRow:
     return row
 
 
-def report_bytes(store: Store, data_dir: Path, policy_id: str) -> bytes:
+def report_bytes(store: Store, artifacts: ArtifactStore, policy_id: str) -> bytes:
     """The stored report JSON of a solved policy."""
     _ready(store, policy_id)
-    return load_report_bytes(data_dir, policy_id)
+    return load_report_bytes(artifacts, policy_id)
 
 
 @functools.lru_cache(maxsize=4)
-def _html(data_dir: Path, policy_id: str) -> str:
+def _html(artifacts: ArtifactStore, policy_id: str) -> str:
     # Drawing the plots takes a good part of a second and the report never changes.
     from service.report_html import render_report
 
-    return render_report(_report(data_dir, policy_id), source=f"policy {policy_id}")
+    return render_report(_report(artifacts, policy_id), source=f"policy {policy_id}")
 
 
-def report_html(store: Store, data_dir: Path, policy_id: str) -> str:
+def report_html(store: Store, artifacts: ArtifactStore, policy_id: str) -> str:
     """The HTML review page of a solved policy (:func:`service.report_html.render_report`)."""
     _ready(store, policy_id)
-    return _html(data_dir, policy_id)
+    return _html(artifacts, policy_id)
 
 
-def ready_report(store: Store, data_dir: Path, policy_id: str) -> Report:
+def ready_report(store: Store, artifacts: ArtifactStore, policy_id: str) -> Report:
     """The parsed report of a solved policy (for the table and the filtered report)."""
     _ready(store, policy_id)
-    return _report(data_dir, policy_id)
+    return _report(artifacts, policy_id)
 
 
-def policy_actions(store: Store, data_dir: Path, policy_id: str, body: ActRequest) -> ActionsPublic:
+def policy_actions(
+    store: Store, artifacts: ArtifactStore, policy_id: str, body: ActRequest
+) -> ActionsPublic:
     """What the policy suggests for each state of the request."""
     row = _ready(store, policy_id)
     model_id = PolicyRequest.read(row.request).model_id
-    lookup = _lookup(data_dir, policy_id, model_id, body.xi)
+    lookup = _lookup(artifacts, policy_id, model_id, body.xi)
     grid = lookup.grid
     vectors = body.vectors()
     widths = sorted({len(v) for v in vectors})

@@ -1,6 +1,6 @@
 """The work behind each resource: ingest a log, fit a model, solve a policy.
 
-Each task reads its inputs from the data directory, calls one :mod:`core` function, writes
+Each task reads its inputs from the artifact store, calls one :mod:`core` function, writes
 its artifacts atomically and returns the summary that goes into the resource's row (the
 caller commits the row only after the task returned, so a ready row always has its
 artifacts). Tasks run in a worker (as jobs) or, for small inputs, in a request thread.
@@ -29,8 +29,8 @@ from core.report import Report
 from core.report.assemble import coverage_warnings
 from core.spec import LogSpec
 from core.stages import READ, fit_stages
-from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_dir
-from service.atomic import atomic_path, write_json, write_npz
+from service.artifact_store import ArtifactStore
+from service.artifacts import ARRAYS, METADATA, REPORT, SOURCE, TABLE, resource_key
 from service.dask_sweep import worker_sweep
 from service.documents import DatasetRequest, ModelRequest, PolicyRequest
 from service.errors import Conflict, NotFound
@@ -82,24 +82,29 @@ def ingest_dataset(
     Returns:
         The :class:`~service.schemas.DatasetSummary` as a JSON object.
     """
-    directory = resource_dir(context.data_dir, "dataset", dataset_id)
+    artifacts = context.artifacts
     spec = request.spec
     stats = LogStats()
     parts: list[LogStats] = []
-    source = directory / SOURCE
+    # An upload is parsed from a local file (a registered dataset's partitions are files).
+    source = None
+    if request.paths is None:
+        source = artifacts.local_path(resource_key("dataset", dataset_id, SOURCE))
     limits = ingest_limits(context.ingest_memory_bytes, context.ingest_seconds, file=_UPLOAD)
     if progress is not None:
         progress.stage(READ)
-    with atomic_path(directory / TABLE) as tmp, limits as check:
+    table_key = resource_key("dataset", dataset_id, TABLE)
+    with artifacts.writing(table_key) as tmp, limits as check:
         writer: pq.ParquetWriter | None = None
         try:
-            if request.paths is None:
-                chunks = read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
-            else:
-                # A registered dataset: its partitions, named in errors (the client chose them).
-                chunks = read_partitions(
-                    request.paths, spec, chunk_rows=context.chunk_rows, stats=parts
+            # A registered dataset: its partitions, named in errors (the client chose them).
+            chunks = (
+                read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
+                if source is not None
+                else read_partitions(
+                    request.paths or [], spec, chunk_rows=context.chunk_rows, stats=parts
                 )
+            )
             for k, chunk in enumerate(chunks, start=1):
                 check()
                 batch = pa.Table.from_pandas(chunk, preserve_index=False)
@@ -109,6 +114,8 @@ def ingest_dataset(
                 if progress is not None:
                     progress(k / (k + 10))
         except LogReadError as err:
+            if source is None:
+                raise
             raise _scrubbed(err, source) from None
         finally:
             if writer is not None:
@@ -150,7 +157,8 @@ def fit_dataset_model(
     Returns:
         The :class:`~service.schemas.ModelSummary` as a JSON object.
     """
-    parquet = resource_dir(context.data_dir, "dataset", request.dataset_id) / TABLE
+    artifacts = context.artifacts
+    parquet = artifacts.local_path(resource_key("dataset", request.dataset_id, TABLE))
     total = max(request.dataset_rows, 1)
 
     def on_rows(stage: str, rows: int) -> None:
@@ -165,10 +173,8 @@ def fit_dataset_model(
         progress=on_rows if progress is None else fit_stages(progress.stage, on_rows),
         max_cells=context.max_cells,
     )
-    directory = resource_dir(context.data_dir, "model", model_id)
-    directory.mkdir(parents=True, exist_ok=True)
-    write_npz(directory / ARRAYS, model.to_arrays())
-    write_json(directory / METADATA, model.to_metadata())
+    artifacts.write_npz(resource_key("model", model_id, ARRAYS), model.to_arrays())
+    artifacts.write_json(resource_key("model", model_id, METADATA), model.to_metadata())
     return _model_summary(model)
 
 
@@ -201,19 +207,19 @@ def _model_summary(model: FittedModel) -> dict[str, Any]:
     return summary.model_dump(mode="json")
 
 
-def load_grid(data_dir: Path, model_id: str) -> Grid:
+def load_grid(artifacts: ArtifactStore, model_id: str) -> Grid:
     """The fitted grid of a stored model (reads only the grid's arrays from the npz)."""
-    directory = resource_dir(data_dir, "model", model_id)
-    metadata = json.loads((directory / METADATA).read_text(encoding="utf-8"))
-    with np.load(directory / ARRAYS, allow_pickle=False) as arrays:
+    metadata = json.loads(artifacts.read_bytes(resource_key("model", model_id, METADATA)))
+    arrays_path = artifacts.local_path(resource_key("model", model_id, ARRAYS))
+    with np.load(arrays_path, allow_pickle=False) as arrays:
         return Grid.from_parts(arrays, metadata["grid"])
 
 
-def load_model(data_dir: Path, model_id: str) -> FittedModel:
+def load_model(artifacts: ArtifactStore, model_id: str) -> FittedModel:
     """A stored model, whole (grid, counts, episode records)."""
-    directory = resource_dir(data_dir, "model", model_id)
-    metadata = json.loads((directory / METADATA).read_text(encoding="utf-8"))
-    with np.load(directory / ARRAYS, allow_pickle=False) as npz:
+    metadata = json.loads(artifacts.read_bytes(resource_key("model", model_id, METADATA)))
+    arrays_path = artifacts.local_path(resource_key("model", model_id, ARRAYS))
+    with np.load(arrays_path, allow_pickle=False) as npz:
         arrays = {name: npz[name] for name in npz.files}
     return FittedModel.from_parts(arrays, metadata)
 
@@ -226,7 +232,7 @@ def solve_policy(
     Returns:
         A small summary for the row: ξ values, whether every solve converged.
     """
-    model = load_model(context.data_dir, request.model_id)
+    model = load_model(context.artifacts, request.model_id)
     # On a Dask worker the sweep's solves fan out over the cluster (service/dask_sweep.py).
     report = solve_model(
         model,
@@ -235,28 +241,27 @@ def solve_policy(
         stage=None if progress is None else progress.stage,
         sweep=worker_sweep(),
     )
-    directory = resource_dir(context.data_dir, "policy", policy_id)
-    directory.mkdir(parents=True, exist_ok=True)
-    write_json(directory / REPORT, report.model_dump(mode="json"))
+    report_key = resource_key("policy", policy_id, REPORT)
+    context.artifacts.write_json(report_key, report.model_dump(mode="json"))
     return {
         "xi": [s.xi for s in report.solutions],
         "converged": all(s.convergence.converged for s in report.solutions),
     }
 
 
-def load_report_bytes(data_dir: Path, policy_id: str) -> bytes:
+def load_report_bytes(artifacts: ArtifactStore, policy_id: str) -> bytes:
     """The stored report's JSON, as written (served without re-encoding)."""
-    return (resource_dir(data_dir, "policy", policy_id) / REPORT).read_bytes()
+    return artifacts.read_bytes(resource_key("policy", policy_id, REPORT))
 
 
-def load_report(data_dir: Path, policy_id: str) -> Report:
+def load_report(artifacts: ArtifactStore, policy_id: str) -> Report:
     """The stored report, validated.
 
     Raises:
         Conflict: The report was written by an earlier SigmaQ whose report schema this one
             no longer reads (before the improvement block, report version 2): solve again.
     """
-    raw = load_report_bytes(data_dir, policy_id)
+    raw = load_report_bytes(artifacts, policy_id)
     try:
         return Report.model_validate_json(raw)
     except ValidationError:

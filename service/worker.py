@@ -1,16 +1,15 @@
 """The worker side of a job: run it, report progress to the store, record the outcome.
 
 :func:`run_job` is what an executor calls, in a worker process or thread. It needs only a
-:class:`WorkerContext` and the job id; everything else comes from the store and the data
-directory, so it works the same in a local process pool or on a remote engine.
+:class:`WorkerContext` and the job id; everything else comes from the store and the artifact
+store, so it works the same in a local process pool or on a remote engine.
 """
 
 from __future__ import annotations
 
 import logging
-import shutil
 
-from service.artifacts import resource_dir
+from service.artifacts import resource_key
 from service.errors import problem_from_exception
 from service.job_context import JobCancelled, ProgressReporter, WorkerContext, cancelled
 from service.leftovers import discard_failed
@@ -63,10 +62,10 @@ def run_job(context: WorkerContext, job_id: str) -> None:
         kind = TARGET_KIND[job.kind]
         if store.get(kind, job.target_id) is None:
             # Deleted while the job ran: the artifacts just written belong to nothing.
-            shutil.rmtree(resource_dir(context.data_dir, kind, job.target_id), ignore_errors=True)
+            context.artifacts.delete(resource_key(kind, job.target_id))
 
 
 def _discard(context: WorkerContext, job_kind: str, target_id: str) -> None:
     # After the row says "failed": a reader never finds a ready row without its artifacts.
     keep = context.keep_failed_uploads
-    discard_failed(context.data_dir, job_kind, target_id, keep_upload=keep)
+    discard_failed(context.artifacts, job_kind, target_id, keep_upload=keep)

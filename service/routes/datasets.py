@@ -119,7 +119,7 @@ def preview_dataset(
 ) -> Preview:
     """Show the first rows of the dataset's canonical table."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
-    return preview_table(settings.data_dir, dataset_id, rows)
+    return preview_table(settings.artifacts, dataset_id, rows)
 
 
 @router.get(
@@ -150,7 +150,7 @@ def get_dataset_table(
 ) -> Response:
     """Download the dataset's canonical transition table (one row per logged step)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
-    return dataset_table(settings.data_dir, dataset_id, format, if_none_match)
+    return dataset_table(settings.artifacts, dataset_id, format, if_none_match)
 
 
 @router.delete(
@@ -172,6 +172,6 @@ def delete_dataset(
 ) -> Response:
     """Delete a dataset (with ?cascade=true also its models and their policies)."""
     catalog.delete_resource(
-        store, executor, settings.data_dir, "dataset", dataset_id, cascade=cascade
+        store, executor, settings.artifacts, "dataset", dataset_id, cascade=cascade
     )
     return Response(status_code=status.HTTP_204_NO_CONTENT)

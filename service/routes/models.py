@@ -75,7 +75,7 @@ def get_model_coverage(
     model_id: str, store: StoreDep, settings: SettingsDep, page: PageDep
 ) -> CellsCoverage:
     """List the grid's cells with their observations per action, in cell-id order."""
-    return model_coverage(store, settings.data_dir, model_id, page)
+    return model_coverage(store, settings.artifacts, model_id, page)
 
 
 @router.delete(
@@ -94,5 +94,5 @@ def delete_model(
     cascade: Annotated[bool, Query(description="Also delete the policies made from it.")] = False,
 ) -> Response:
     """Delete a model (with ?cascade=true also its policies)."""
-    catalog.delete_resource(store, executor, settings.data_dir, "model", model_id, cascade=cascade)
+    catalog.delete_resource(store, executor, settings.artifacts, "model", model_id, cascade=cascade)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

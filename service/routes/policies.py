@@ -91,9 +91,9 @@ def get_policy(
     table would show for the same query.
     """
     if cells.is_everything:
-        body = solving.report_bytes(store, settings.data_dir, policy_id)
+        body = solving.report_bytes(store, settings.artifacts, policy_id)
     else:
-        report = solving.ready_report(store, settings.data_dir, policy_id)
+        report = solving.ready_report(store, settings.artifacts, policy_id)
         body = select(report, cells)[0].model_dump_json().encode()
     return tagged(body, "application/json", if_none_match)
 
@@ -107,7 +107,7 @@ def get_policy_report_html(
     policy_id: str, store: StoreDep, settings: SettingsDep, if_none_match: IfNoneMatchDep = None
 ) -> Response:
     """Get the policy's report as one self-contained HTML page (inline SVG plots, no CDN)."""
-    page = solving.report_html(store, settings.data_dir, policy_id).encode()
+    page = solving.report_html(store, settings.artifacts, policy_id).encode()
     return tagged(page, "text/html; charset=utf-8", if_none_match)
 
 
@@ -149,7 +149,7 @@ def get_policy_table(
     and ?limit= page the rows (without a limit, every row). 'count' is the number of rows
     that match, before paging.
     """
-    report = solving.ready_report(store, settings.data_dir, policy_id)
+    report = solving.ready_report(store, settings.artifacts, policy_id)
     if format == "csv":
         text = table_csv(report, cells).encode()
         return tagged(text, "text/csv; charset=utf-8", if_none_match)
@@ -175,7 +175,7 @@ async def act_on_states(
     # thread-pool hop per request. The work is a cached array lookup plus one indexed SQLite
     # read, short enough to run on the event loop. Most calls never get here: ActFastPath
     # answers the successful ones, and this route answers the rest (with their errors).
-    return act_response(solving.policy_actions(store, settings.data_dir, policy_id, body))
+    return act_response(solving.policy_actions(store, settings.artifacts, policy_id, body))
 
 
 def act_response(actions: ActionsPublic) -> Response:
@@ -190,5 +190,5 @@ def delete_policy(
     policy_id: str, store: StoreDep, settings: SettingsDep, executor: ExecutorDep
 ) -> Response:
     """Delete a policy (its solve is cancelled if still running)."""
-    catalog.delete_resource(store, executor, settings.data_dir, "policy", policy_id, cascade=False)
+    catalog.delete_resource(store, executor, settings.artifacts, "policy", policy_id, cascade=False)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

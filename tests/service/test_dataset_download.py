@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from fastapi.testclient import TestClient
 
-from service.artifacts import TABLE, resource_dir
+from service.artifacts import TABLE, resource_key
 from service.dataset_download import CSV_BATCH_ROWS
 from tests.service.conftest import chain_log, problem, upload
 
@@ -22,7 +22,7 @@ def dataset(client: TestClient) -> dict[str, Any]:
 
 def _stored(client: TestClient, dataset_id: str) -> bytes:
     data_dir = client.app.state.settings.data_dir  # type: ignore[attr-defined]
-    return (resource_dir(data_dir, "dataset", dataset_id) / TABLE).read_bytes()
+    return (data_dir / resource_key("dataset", dataset_id, TABLE)).read_bytes()
 
 
 def test_the_parquet_download_is_the_ingested_file(
