@@ -83,12 +83,13 @@ def test_a_file_written_under_a_name_is_published_whole(store):
 
 
 def test_a_failed_block_publishes_nothing(store):
-    with (
-        pytest.raises(RuntimeError, match="parse failed"),
-        store.writing("datasets/ds_1/table") as tmp,
-    ):
-        tmp.write_bytes(b"half")
-        raise RuntimeError("parse failed")
+    def parse():
+        with store.writing("datasets/ds_1/table") as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("parse failed")
+
+    with pytest.raises(RuntimeError, match="parse failed"):
+        parse()
     assert not store.exists("datasets/ds_1/table")
     assert [p for p in store.fs.find(store.root) if "ds_1" in p] == []
     assert not list(store.cache.rglob("*table*"))
