@@ -84,6 +84,12 @@ class ArtifactStore:
             raise ValueError(msg)
         return f"{self.root}/{key}"
 
+    def _fresh(self) -> Any:
+        # s3fs and others cache folder listings per process, and other processes write: a
+        # listing or an existence check must ask the store, not the cache.
+        self.fs.invalidate_cache()
+        return self.fs
+
     def _temp_key(self, full: str) -> str:
         folder, _, name = full.rpartition("/")
         return f"{folder}/{atomic.TEMP_PREFIX}{secrets.token_hex(6)}-{name}"
@@ -173,25 +179,25 @@ class ArtifactStore:
         if self.local:
             stat = Path(full).stat()
             return f"{stat.st_size}:{stat.st_mtime_ns}"
-        info = self.fs.info(full)
+        info = self._fresh().info(full)
         version = info.get("ETag") or info.get("LastModified") or info.get("mtime") or ""
         return f"{info['size']}:{version}"
 
     def exists(self, key: str) -> bool:
         """Whether an artifact is published under ``key``."""
-        return bool(self.fs.exists(self._full(key)))
+        return bool(self._fresh().exists(self._full(key)))
 
     def names(self, prefix: str) -> list[str]:
         """The names directly under ``prefix`` (a folder), sorted; none if there is none."""
         full = self._full(prefix)
-        if not self.fs.isdir(full):
+        if not self._fresh().isdir(full):
             return []
         return sorted(p.rstrip("/").rpartition("/")[2] for p in self.fs.ls(full, detail=False))
 
     def delete(self, prefix: str) -> None:
         """Remove every artifact under ``prefix`` (a folder or one key), and its cached copy."""
         full = self._full(prefix)
-        if self.fs.exists(full):
+        if self._fresh().exists(full):
             self.fs.rm(full, recursive=True)
         if not self.local:
             cached = self.cache / prefix
@@ -205,7 +211,7 @@ class ArtifactStore:
         if self.local:
             return atomic.remove_temp_files(Path(self.root))
         removed = atomic.remove_temp_files(self.cache) if self.cache.is_dir() else 0
-        if not self.fs.exists(self.root):
+        if not self._fresh().exists(self.root):
             return removed
         leftovers = [
             path
