@@ -8,7 +8,7 @@ lives in the store, and a worker needs only the :class:`~service.job_context.Wor
 (plain paths and numbers) and a job id.
 
 Only the context and the job id cross the process boundary (multiprocessing pickles these
-two plain values internally); every artifact is exchanged through the data directory in
+two plain values internally); every artifact is exchanged through the artifact store in
 formats read without pickle.
 """
 
@@ -25,6 +25,7 @@ from typing import Literal, Protocol
 from service.errors import problem
 from service.ingest_limits import mark_job_worker
 from service.job_context import WorkerContext, cancelled
+from service.leftovers import discard_failed
 from service.store import JobRow, Store
 from service.worker import run_job, warm_up
 
@@ -123,7 +124,15 @@ class PoolJobExecutor:
                 f"the worker running this job stopped unexpectedly ({type(exc).__name__}); "
                 "resubmit the request, and check the server's memory if it happens again",
             )
-            self._store.complete_job(job_id, "failed", error=error)
+            if self._store.complete_job(job_id, "failed", error=error):
+                # What the worker published before it died belongs to a failed row now.
+                self._discard(job_id)
+
+    def _discard(self, job_id: str) -> None:
+        job = self._store.get_job(job_id)
+        if job is not None:
+            keep = self._context.keep_failed_uploads
+            discard_failed(self._context.artifacts, job.kind, job.target_id, keep_upload=keep)
 
     def cancel(self, job_id: str) -> JobRow | None:
         """Flag the job; a job still waiting in the pool is dropped at once."""
