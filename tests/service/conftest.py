@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import io
 import json
 import time
 from collections.abc import Iterator
@@ -7,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 from fastapi.testclient import TestClient
 
@@ -45,6 +47,26 @@ def chain_log(episodes: int = 12, steps: int = 40, seed: int = 7) -> str:
             lines.append(f"{e},{k * 0.5:.1f},{x},{a},{r:.6f}")
             x = nx
     return "\n".join(lines) + "\n"
+
+
+def value_iteration(log: str, gamma: float) -> np.ndarray:
+    """Q of the maximum-likelihood MDP of the log, by plain value iteration (shape (S, A))."""
+    df = pd.read_csv(io.StringIO(log))
+    df["nx"] = df.groupby("episode")["x"].shift(-1)
+    df = df.dropna(subset=["nx"])
+    df["nx"] = df["nx"].astype(int)
+    n = np.zeros((N_STATES, 2, N_STATES))
+    rsum = np.zeros((N_STATES, 2, N_STATES))
+    for row in df.itertuples():
+        n[row.x, row.a, row.nx] += 1
+        rsum[row.x, row.a, row.nx] += row.r
+    p = n / n.sum(axis=2, keepdims=True)
+    r_mean = np.where(n > 0, rsum / np.maximum(n, 1), 0.0)
+    expected_r = (p * r_mean).sum(axis=2)
+    q = np.zeros((N_STATES, 2))
+    for _ in range(5000):
+        q = expected_r + gamma * p @ q.max(axis=1)
+    return q
 
 
 def make_settings(data_dir: Path, **overrides: Any) -> Settings:

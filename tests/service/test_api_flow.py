@@ -22,30 +22,11 @@ from tests.service.conftest import (
     N_STATES,
     chain_log,
     upload,
+    value_iteration,
     wait_job,
 )
 
 LOG = chain_log()
-
-
-def _value_iteration(log: str, gamma: float) -> np.ndarray:
-    """Q of the maximum-likelihood MDP of the log, by plain value iteration (shape (S, A))."""
-    df = pd.read_csv(io.StringIO(log))
-    df["nx"] = df.groupby("episode")["x"].shift(-1)
-    df = df.dropna(subset=["nx"])
-    df["nx"] = df["nx"].astype(int)
-    n = np.zeros((N_STATES, 2, N_STATES))
-    rsum = np.zeros((N_STATES, 2, N_STATES))
-    for row in df.itertuples():
-        n[row.x, row.a, row.nx] += 1
-        rsum[row.x, row.a, row.nx] += row.r
-    p = n / n.sum(axis=2, keepdims=True)
-    r_mean = np.where(n > 0, rsum / np.maximum(n, 1), 0.0)
-    expected_r = (p * r_mean).sum(axis=2)
-    q = np.zeros((N_STATES, 2))
-    for _ in range(5000):
-        q = expected_r + gamma * p @ q.max(axis=1)
-    return q
 
 
 @pytest.fixture(scope="module")
@@ -133,14 +114,14 @@ def test_the_model_reports_cells_edges_and_coverage(model: dict[str, Any]) -> No
     assert sum(cov["per_action"]) == 12 * 39
 
 
-def test_the_expectation_optimal_report_matches_plain_value_iteration(
+def test_the_expectation_optimal_report_matches_plainvalue_iteration(
     client: TestClient, model: dict[str, Any]
 ) -> None:
     policy_id = _solve(client, model["id"], xi=0.0, policy="deterministic")
     report = client.get(f"/v1/policies/{policy_id}").json()
     (solution,) = report["solutions"]
     q = np.array([c["q"] for c in solution["cells"]])
-    np.testing.assert_allclose(q, _value_iteration(LOG, GAMMA), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(q, value_iteration(LOG, GAMMA), rtol=1e-6, atol=1e-8)
     assert [c["action"] for c in solution["cells"]] == [1, 1, 1, 1]
     assert report["spec"]["solve"]["gamma"] == GAMMA
 
