@@ -185,3 +185,41 @@ def test_a_failed_row_commit_leaves_only_an_orphan_that_the_restart_removes(
     failed = store.get("policy", accepted["id"])
     assert failed is not None
     assert failed.status == "failed"
+
+
+def test_jobs_on_a_dask_cluster_read_and_write_the_object_store(
+    s3_env: dict[str, str], tmp_path: Path
+) -> None:
+    from distributed import LocalCluster
+
+    url = f"s3://{new_bucket()}/sigmaq"
+    # The workers are processes started now: they inherit the endpoint's AWS_* variables.
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+    ) as cluster:
+        settings = make_settings(
+            tmp_path / "data",
+            executor="dask",
+            dask_scheduler=cluster.scheduler_address,
+            inline_bytes=1,
+            inline_rows=1,
+            artifacts_url=url,
+        )
+        with TestClient(create_app(settings)) as client:
+            ds = upload(client, LOG).json()
+            assert wait_job(client, ds["job_id"], 90)["status"] == "succeeded"
+            body = {"dataset_id": ds["id"], "grid": GRID, "estimator": ESTIMATOR}
+            md = client.post("/v1/models", json=body).json()
+            assert wait_job(client, md["job_id"], 90)["status"] == "succeeded"
+            body = {"model_id": md["id"], "gamma": GAMMA, "xi": 0.0}
+            po = client.post("/v1/policies", json=body | {"objective": "certain-optimal"}).json()
+            assert wait_job(client, po["job_id"], 90)["status"] == "succeeded"
+            acted = client.post(f"/v1/policies/{po['id']}/act", json={"state": [0.0]})
+            assert acted.json()["data"][0]["action"] == 1
+    assert _keys(settings.artifacts) == {
+        f"datasets/{ds['id']}/source",
+        f"datasets/{ds['id']}/table.parquet",
+        f"models/{md['id']}/arrays.npz",
+        f"models/{md['id']}/metadata.json",
+        f"policies/{po['id']}/report.json",
+    }
