@@ -24,11 +24,12 @@ nodes drop theirs at their next start, and nothing reads a copy without a row).
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import secrets
 import shutil
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -130,6 +131,23 @@ class ArtifactStore:
         with atomic.atomic_path(cached) as tmp:
             yield tmp
             self._publish(full, lambda temp_key: self.fs.put_file(str(tmp), temp_key))
+
+    @contextlib.asynccontextmanager
+    async def writing_async(self, key: str) -> AsyncIterator[Path]:
+        """:meth:`writing` for a request handler: the publish runs in a worker thread.
+
+        A put to an object store takes as long as the network needs for the whole file; the
+        event loop keeps serving meanwhile.
+        """
+        stage = self.writing(key)
+        tmp = stage.__enter__()
+        try:
+            yield tmp
+        except BaseException as err:
+            if not stage.__exit__(type(err), err, err.__traceback__):
+                raise
+        else:
+            await asyncio.to_thread(stage.__exit__, None, None, None)
 
     def write_json(self, key: str, value: Any) -> None:
         """Publish ``value`` as compact JSON (sorted keys, NaN rejected), as service.atomic does."""

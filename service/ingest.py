@@ -83,7 +83,7 @@ async def accept_dataset(
     dataset_id = new_id("dataset")
     artifacts = settings.artifacts
     try:
-        with artifacts.writing(resource_key("dataset", dataset_id, SOURCE)) as tmp:
+        async with artifacts.writing_async(resource_key("dataset", dataset_id, SOURCE)) as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             spec = _log_spec(upload, settings.max_record_bytes)
         document = DatasetRequest(spec=spec, size_bytes=upload.size)

@@ -135,3 +135,19 @@ def test_stores_are_equal_by_url_and_data_dir(tmp_path):
     assert ArtifactStore(None, tmp_path) == ArtifactStore(None, tmp_path)
     assert hash(ArtifactStore(None, tmp_path)) == hash(ArtifactStore(None, tmp_path))
     assert ArtifactStore(None, tmp_path) != ArtifactStore("memory://x", tmp_path)
+
+
+def test_the_async_writer_publishes_whole_or_not_at_all(store):
+    import asyncio
+
+    async def write(fail):
+        async with store.writing_async("datasets/ds_2/source") as tmp:
+            tmp.write_bytes(b"upload")
+            if fail:
+                raise RuntimeError("client went away")
+
+    with pytest.raises(RuntimeError, match="went away"):
+        asyncio.run(write(fail=True))
+    assert not store.exists("datasets/ds_2/source")
+    asyncio.run(write(fail=False))
+    assert store.read_bytes("datasets/ds_2/source") == b"upload"
