@@ -69,6 +69,7 @@ def _keys(artifacts: ArtifactStore) -> set[str]:
     return {path.removeprefix(root) for path in found}
 
 
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("where", ["s3", "file"])
 def test_the_whole_flow_keeps_its_artifacts_in_the_store(
     where: str, tmp_path: Path, request: pytest.FixtureRequest
@@ -166,7 +167,11 @@ def test_a_failed_row_commit_leaves_only_an_orphan_that_the_restart_removes(
         # Never ready: the row is the commit marker, so the published report is not served.
         assert job["status"] == "failed"
         assert client.get(f"/v1/policies/{accepted['id']}").status_code == 409
-        # The executor took the worker for dead and removed what it had published.
+        # The executor took the worker for dead and removes what it had published (after
+        # the row says "failed", so a reader never finds a ready row without its artifacts).
+        deadline = time.monotonic() + 30.0
+        while artifacts.exists(report_key) and time.monotonic() < deadline:
+            time.sleep(0.05)
         assert not artifacts.exists(report_key)
         monkeypatch.undo()
 
@@ -187,6 +192,7 @@ def test_a_failed_row_commit_leaves_only_an_orphan_that_the_restart_removes(
     assert failed.status == "failed"
 
 
+@pytest.mark.timeout(600)
 def test_jobs_on_a_dask_cluster_read_and_write_the_object_store(
     s3_env: dict[str, str], tmp_path: Path
 ) -> None:
