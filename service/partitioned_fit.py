@@ -19,7 +19,8 @@ from core.errors import LogReadError
 from core.fitted import FittedModel
 from core.partitions import fit_partitions
 from core.stages import GRID
-from service.artifacts import SOURCE, part_dir, resource_dir
+from service.artifact_store import ArtifactStore
+from service.artifacts import SOURCE, part_key, resource_key
 from service.dask_partitions import partition_map
 from service.documents import DatasetRequest, ModelRequest
 from service.errors import Conflict, NotFound
@@ -29,11 +30,16 @@ from service.store import PartRow, ResourceRow, Store
 __all__ = ["fit_partitioned", "fitted_parts", "part_paths", "partition_paths"]
 
 
-def part_paths(data_dir: Path, dataset: ResourceRow, parts: list[PartRow]) -> list[str]:
-    """The files of ``dataset``'s first upload and of ``parts``, in that order."""
-    first = resource_dir(data_dir, "dataset", dataset.id) / SOURCE
-    rest = [part_dir(data_dir, dataset.id, p.job_id) / SOURCE for p in parts]
-    return [str(first), *(str(p) for p in rest)]
+def part_paths(artifacts: ArtifactStore, dataset: ResourceRow, parts: list[PartRow]) -> list[str]:
+    """Local files of ``dataset``'s first upload and of ``parts``, in that order.
+
+    On a remote store they are the read cache's copies in this process's data directory, so
+    Dask workers that count them must share it (docs/decisions.md, "Every artifact through
+    the store ...").
+    """
+    keys = [resource_key("dataset", dataset.id, SOURCE)]
+    keys += [part_key(dataset.id, p.job_id, SOURCE) for p in parts]
+    return [str(artifacts.local_path(k)) for k in keys]
 
 
 def fitted_parts(store: Store, dataset: ResourceRow) -> tuple[list[int], int]:
@@ -74,7 +80,7 @@ def partition_paths(context: WorkerContext, request: ModelRequest) -> list[str] 
     if request.parts is None or request.parts == [0]:
         return None
     by_number = {p.number: p for p in store.list_parts(dataset.id)}
-    return part_paths(context.data_dir, dataset, [by_number[n] for n in request.parts if n])
+    return part_paths(context.artifacts, dataset, [by_number[n] for n in request.parts if n])
 
 
 def _unchanged(path: str, stamp: tuple[int, int]) -> None:

@@ -18,14 +18,11 @@ Layout: ``datasets/<ds_id>/parts/<job_id>/source`` (the upload, byte for byte) a
 
 from __future__ import annotations
 
-import shutil
-
 from sqlalchemy.exc import IntegrityError
 from starlette.requests import Request
 
 from service import catalog
-from service.artifacts import SOURCE, part_dir
-from service.atomic import atomic_path
+from service.artifacts import SOURCE, part_key
 from service.documents import DatasetRequest
 from service.errors import Conflict, NotFound, UnprocessableRequest, problem_from_exception
 from service.executor import JobExecutor
@@ -62,7 +59,7 @@ async def accept_part(
 
     The form is the upload's: a ``file`` part, and a ``spec`` part that may be left out (the
     dataset's spec is used; one that is sent must be that spec). The file streams into the
-    part's directory; the part's row and job are inserted only once it is complete, and any
+    part's folder; the part's row and job are inserted only once it is complete, and any
     failure before that removes the directory.
 
     Returns:
@@ -81,19 +78,19 @@ async def accept_part(
         created_at=utc_now(),
         status="queued",
     )
-    directory = part_dir(settings.data_dir, dataset_id, job.id)
-    directory.mkdir(parents=True)
+    artifacts = settings.artifacts
+    folder = part_key(dataset_id, job.id)
     try:
-        with atomic_path(directory / SOURCE) as tmp:
+        async with artifacts.writing_async(f"{folder}/{SOURCE}") as tmp:
             upload = await receive_upload(request, tmp, limit=settings.max_upload_bytes)
             _check_form(upload, document, settings.max_record_bytes)
         part = store.insert_part(job, upload.size)
     except IntegrityError:
-        shutil.rmtree(directory, ignore_errors=True)
+        artifacts.delete(folder)
         msg = f"dataset {dataset_id!r} was deleted while the part was uploaded"
         raise NotFound(msg, resource_id=dataset_id) from None
     except BaseException:
-        shutil.rmtree(directory, ignore_errors=True)
+        artifacts.delete(folder)
         raise
     try:
         executor.submit(job.id)

@@ -18,7 +18,6 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from core.spec import LogSpec
 from service import catalog
-from service.artifacts import resource_dir
 from service.documents import DatasetRequest
 from service.errors import ServiceError, UnprocessableRequest
 from service.executor import JobExecutor
@@ -117,7 +116,6 @@ def register_dataset(
         stamps=[(s.st_size, s.st_mtime_ns) for s in stats],
     )
     dataset_id = new_id("dataset")
-    resource_dir(settings.data_dir, "dataset", dataset_id).mkdir(parents=True)
     return catalog.create_with_job(
         store,
         executor,

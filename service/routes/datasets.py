@@ -180,7 +180,7 @@ def preview_dataset(
 ) -> Preview:
     """Show the first rows of the dataset's canonical table (its first upload's, part 0)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to preview it")
-    return preview_table(settings.data_dir, dataset_id, rows)
+    return preview_table(settings.artifacts, dataset_id, rows)
 
 
 @router.get(
@@ -211,7 +211,7 @@ def get_dataset_table(
 ) -> Response:
     """Download the dataset's canonical transition table (part 0's; one row per logged step)."""
     catalog.require_ready(store, "dataset", dataset_id, purpose="to download it")
-    return dataset_table(settings.data_dir, dataset_id, format, if_none_match)
+    return dataset_table(settings.artifacts, dataset_id, format, if_none_match)
 
 
 @router.delete(
@@ -233,6 +233,6 @@ def delete_dataset(
 ) -> Response:
     """Delete a dataset (with ?cascade=true also its models and their policies)."""
     catalog.delete_resource(
-        store, executor, settings.data_dir, "dataset", dataset_id, cascade=cascade
+        store, executor, settings.artifacts, "dataset", dataset_id, cascade=cascade
     )
     return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -19,6 +19,7 @@ from fastapi.testclient import TestClient
 
 from core.partitions import fit_partitions
 from core.spec import EstimatorSpec, GridSpec, LogSpec
+from service.artifact_store import ArtifactStore
 from service.main import create_app
 from service.tasks import load_model
 from tests.service.conftest import ESTIMATOR, GRID, LOG_SPEC, chain_log, make_settings, upload
@@ -92,7 +93,7 @@ def test_a_partitioned_fit_counts_each_partition_on_the_workers_exactly(
         assert len(tasks) == len(pieces)
         # The counting ran on both workers, beside the fit job that waits for it.
         assert len({t["worker"] for t in tasks}) == 2
-        stored = load_model(data_dir, model["id"]).to_arrays()
+        stored = load_model(ArtifactStore(None, data_dir), model["id"]).to_arrays()
         assert stored.keys() == expected.keys()
         for name, values in expected.items():
             np.testing.assert_array_equal(stored[name], values, err_msg=name)
@@ -102,6 +103,6 @@ def test_a_partitioned_fit_counts_each_partition_on_the_workers_exactly(
         whole = fit(api, single["id"])
     assert whole["parts"] == [0]
     assert _count_tasks(stream) == []
-    counts = load_model(data_dir, whole["id"]).to_arrays()
+    counts = load_model(ArtifactStore(None, data_dir), whole["id"]).to_arrays()
     for name in ("counts.indptr", "counts.indices", "counts.count"):
         np.testing.assert_array_equal(counts[name], expected[name], err_msg=name)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from service.artifact_store import ArtifactStore
 from service.main import create_app
 from service.tasks import load_model
 from tests.service.conftest import (
@@ -78,7 +79,10 @@ def fit(client: TestClient, dataset_id: str) -> dict[str, Any]:
 
 
 def same_counts(data_dir: Path, a: str, b: str) -> None:
-    one, other = load_model(data_dir, a).to_arrays(), load_model(data_dir, b).to_arrays()
+    one, other = (
+        load_model(ArtifactStore(None, data_dir), a).to_arrays(),
+        load_model(ArtifactStore(None, data_dir), b).to_arrays(),
+    )
     for name in COUNT_ARRAYS:
         np.testing.assert_array_equal(one[name], other[name], err_msg=name)
     # Reward sums are float sums taken in another order (docs/decisions.md, partitioned logs).
