@@ -3,13 +3,15 @@
 Generates the partitions once under ``--dir`` (kept for the next run: a manifest names the
 rows, partitions and format), then times three runs over the same files, each ending in
 ``merge``: a plain loop in this process, Dask with 1 worker and Dask with 2 workers (worker
-processes, 1 thread each; the cluster's start-up is timed apart). Prints the per-partition
-cost, the scheduler overhead per task (Dask at 1 worker minus the loop, per partition, and an
-empty-task round trip), the speed-ups, and whether the merged counts are equal bit for bit.
+processes, 1 thread each, ``WORKER_CONFIG``; the cluster's start-up is timed apart), through
+the mapper a partitioned fit uses on a cluster (``service.dask_sweep.DaskSweep``). Prints
+the per-partition cost, the scheduler overhead per task (Dask at 1 worker minus the loop,
+per partition, and an empty-task round trip), the speed-ups, and whether the merged counts
+are equal bit for bit.
 
     .venv/bin/python bench/partitioned_count.py --rows 10000000 --partitions 64
 
-Needs ``dask[distributed]`` in the venv (the test extra of branch dask-exec).
+Needs ``dask[distributed]`` in the venv (the ``dask`` or the test extra).
 """
 
 from __future__ import annotations
@@ -126,6 +128,7 @@ def run_dask(
     import dask
     from dask.distributed import Client, LocalCluster
 
+    from service.dask_sweep import DaskSweep
     from service.dask_worker import WORKER_CONFIG
 
     dask.config.set(WORKER_CONFIG)
@@ -148,7 +151,12 @@ def run_dask(
         client.gather(client.map(noop, range(len(paths)), pure=False))
         empty = (time.perf_counter() - t1) / len(paths)
         t2 = time.perf_counter()
-        results = client.gather(client.map(timed_count, paths, log=log, g=g))
+        # The product's mapper (a partitioned fit on Dask): results are fetched as each task
+        # ends, while the others still count; a gather at the end would serialise the
+        # transfer of every partition's episode records after the last count.
+        results = DaskSweep(client)(
+            timed_count, paths, {"log": log, "g": g}, lambda i, r: None, lambda: None
+        )
         merged = merge([r[0] for r in results])
         wall = time.perf_counter() - t2
     return merged, wall, startup, empty, [(r[1], r[2]) for r in results]
