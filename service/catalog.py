@@ -63,13 +63,7 @@ def create_with_job(
     If the executor refuses the job, the job and the resource are failed with the reason
     before the error propagates, so no row waits for a job that will never run.
     """
-    job = JobRow(
-        id=new_id("job"),
-        kind=job_kind,
-        target_id=resource_id,
-        created_at=utc_now(),
-        status="queued",
-    )
+    job = queued_job(job_kind, resource_id)
     row = ResourceRow(
         id=resource_id,
         kind=kind,
@@ -80,12 +74,27 @@ def create_with_job(
         request=request,
     )
     store.insert(row, job)
-    try:
-        executor.submit(job.id)
-    except Exception as exc:
-        store.complete_job(job.id, "failed", error=problem_from_exception(exc))
-        raise
+    submit(store, executor, job.id)
     return row
+
+
+def queued_job(kind: JobKind, target_id: str) -> JobRow:
+    """A new ``queued`` job of ``kind`` for ``target_id`` (not yet inserted)."""
+    return JobRow(
+        id=new_id("job"), kind=kind, target_id=target_id, created_at=utc_now(), status="queued"
+    )
+
+
+def submit(store: Store, executor: JobExecutor, job_id: str) -> None:
+    """Hand an inserted job to the executor; if it refuses, fail the job before re-raising.
+
+    Failing it first means no row waits for a job that will never run.
+    """
+    try:
+        executor.submit(job_id)
+    except Exception as exc:
+        store.complete_job(job_id, "failed", error=problem_from_exception(exc))
+        raise
 
 
 def require(store: Store, kind: Kind, resource_id: str) -> ResourceRow:

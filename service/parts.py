@@ -24,11 +24,11 @@ from starlette.requests import Request
 from service import catalog
 from service.artifacts import SOURCE, part_key
 from service.documents import DatasetRequest
-from service.errors import Conflict, NotFound, UnprocessableRequest, problem_from_exception
+from service.errors import Conflict, NotFound, UnprocessableRequest
 from service.executor import JobExecutor
 from service.ingest import log_spec
 from service.settings import Settings
-from service.store import JobRow, PartRow, Store, new_id, utc_now
+from service.store import PartRow, Store
 from service.upload import Upload, receive_upload
 
 __all__ = ["accept_part"]
@@ -71,13 +71,7 @@ async def accept_part(
         UnprocessableRequest: No file part, or a spec other than the dataset's.
     """
     document = _appendable(store, dataset_id)
-    job = JobRow(
-        id=new_id("job"),
-        kind="append",
-        target_id=dataset_id,
-        created_at=utc_now(),
-        status="queued",
-    )
+    job = catalog.queued_job("append", dataset_id)
     artifacts = settings.artifacts
     folder = part_key(dataset_id, job.id)
     try:
@@ -92,11 +86,7 @@ async def accept_part(
     except BaseException:
         artifacts.delete(folder)
         raise
-    try:
-        executor.submit(job.id)
-    except Exception as exc:
-        store.complete_job(job.id, "failed", error=problem_from_exception(exc))
-        raise
+    catalog.submit(store, executor, job.id)
     return part
 
 
