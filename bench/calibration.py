@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 from bench._common import print_environment
+from core.calibration import exact_q
 from core.counts import TransitionCounts
 from core.estimate import DirichletTransitions, NormalRewards, fit, sample_mdps
 from core.solvers import solve
@@ -51,14 +52,6 @@ def _counts(rng: np.random.Generator) -> TransitionCounts:
     )
 
 
-def _true_q(p: np.ndarray, r: np.ndarray, pi: np.ndarray) -> np.ndarray:
-    big_pi = np.zeros((S, S * A))
-    for s in range(S):
-        big_pi[s, s * A : (s + 1) * A] = pi[s]
-    m = np.eye(S * A)[None] - GAMMA * p[:, :, :S] @ big_pi[None]
-    return np.linalg.solve(m, (p * r).sum(axis=-1)[..., None])[..., 0]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--samples", type=int, default=4000)
@@ -76,7 +69,7 @@ def main() -> None:
         rates = []
         for method in ("full", "diagonal"):
             result = solve(estimate, xi=xi, gamma=GAMMA, method=method)
-            rates.append(float((_true_q(p, r, result.policy) >= result.q_u.ravel()).mean()))
+            rates.append(float((exact_q(p, r, result.policy, GAMMA) >= result.q_u.ravel()).mean()))
         print(f"{xi:5.1f} {nominal:7.3f} {rates[0]:7.3f} {rates[1]:7.3f}")
 
 

@@ -19,9 +19,8 @@ Dense draws bound the grid: ``S·A·(S+1)`` elements per draw must fit
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,11 +32,9 @@ from core.estimate.rewards import RewardModel
 from core.estimate.sampling import MAX_SAMPLE_ELEMENTS
 from core.estimate.transitions import TransitionModel
 from core.solvers import SolveResult
-from core.sweep import SweepMap
+from core.sweep import SweepMap, run_here
 
 __all__ = ["DEFAULT_CHUNK", "Coverage", "coverage_chunk", "exact_q", "posterior_coverage"]
-
-_T = TypeVar("_T")
 
 DEFAULT_CHUNK = 64
 """Most posterior draws per task (fewer where the grid makes a draw large)."""
@@ -119,21 +116,6 @@ def coverage_chunk(
     )
 
 
-def _run_here(
-    fn: Callable[..., _T],
-    items: Sequence[float],
-    shared: Mapping[str, Any],
-    done: Callable[[int, _T], None],
-    wait: Callable[[], None],
-) -> list[_T]:
-    """The chunks one after the other in this process (what no sweep map means)."""
-    out: list[_T] = []
-    for i, item in enumerate(items):
-        out.append(fn(item, **shared))
-        done(i, out[-1])
-    return out
-
-
 def posterior_coverage(
     counts: TransitionCounts,
     transitions: TransitionModel,
@@ -200,7 +182,7 @@ def posterior_coverage(
         if progress is not None:
             progress(finished[0] / samples)
 
-    run = _run_here if sweep is None else sweep
+    run = run_here if sweep is None else sweep
     parts = run(coverage_chunk, list(range(len(sizes))), shared, done, lambda: None)
     covered = np.sum(parts, axis=0)
     checks = samples * counts.n_pairs

@@ -20,7 +20,7 @@ from core.estimate import Estimate
 from core.solvers import SolveResult
 from core.spec import SolveSpec
 
-__all__ = ["SweepMap", "solve_xi"]
+__all__ = ["SweepMap", "run_here", "solve_xi"]
 
 _T = TypeVar("_T")
 
@@ -44,6 +44,21 @@ class SweepMap(Protocol):
         wait: Callable[[], None],
     ) -> list[_T]:
         """Run the calls; the results in the order of ``items``."""
+
+
+def run_here(
+    fn: Callable[..., _T],
+    items: Sequence[float],
+    shared: Mapping[str, Any],
+    done: Callable[[int, _T], None],
+    wait: Callable[[], None],
+) -> list[_T]:
+    """The :class:`SweepMap` of this process: the items one after the other, in order."""
+    out: list[_T] = []
+    for i, item in enumerate(items):
+        out.append(fn(item, **shared))
+        done(i, out[-1])
+    return out
 
 
 def solve_xi(

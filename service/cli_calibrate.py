@@ -49,7 +49,7 @@ def calibrate(args: argparse.Namespace, out: TextIO, err: TextIO, sweep: SweepMa
     from core.calibration import posterior_coverage
     from core.pipeline import fit_log
     from core.spec import load_spec
-    from core.sweep import solve_xi
+    from core.sweep import run_here, solve_xi
 
     spec = load_spec(args.spec)
     kwargs = {} if args.max_cells is None else {"max_cells": args.max_cells}
@@ -61,12 +61,8 @@ def calibrate(args: argparse.Namespace, out: TextIO, err: TextIO, sweep: SweepMa
         "solve": spec.solve,
         "start": np.full(estimate.n_states, 1.0 / estimate.n_states),
     }
-    if sweep is None:
-        solves = [
-            solve_xi(x, estimate=estimate, solve=spec.solve, start=shared["start"]) for x in xis
-        ]
-    else:
-        solves = sweep(solve_xi, xis, shared, lambda i, r: None, lambda: None)
+    run = run_here if sweep is None else sweep
+    solves = run(solve_xi, xis, shared, lambda i, r: None, lambda: None)
     transitions, rewards = spec.estimator.to_core()
     coverage = posterior_coverage(
         model.counts,
@@ -75,7 +71,7 @@ def calibrate(args: argparse.Namespace, out: TextIO, err: TextIO, sweep: SweepMa
         solves,
         samples=args.samples,
         seed=args.seed,
-        sweep=sweep,
+        sweep=run,
     )
     out.write(
         json.dumps(

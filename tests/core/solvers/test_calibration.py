@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from core.calibration import exact_q
 from core.counts import TransitionCounts
 from core.estimate import DirichletTransitions, NormalRewards, fit, sample_mdps
 from core.solvers import solve
@@ -40,19 +41,10 @@ def data() -> tuple:
     return fit(counts, TRANSITIONS, REWARDS), p, r
 
 
-def _true_q(p: np.ndarray, r: np.ndarray, pi: np.ndarray) -> np.ndarray:
-    """Exact Q^π of every sampled MDP by a dense linear solve, shape (samples, S*A)."""
-    big_pi = np.zeros((S, S * A))
-    for s in range(S):
-        big_pi[s, s * A : (s + 1) * A] = pi[s]
-    m = np.eye(S * A)[None] - GAMMA * p[:, :, :S] @ big_pi[None]
-    return np.linalg.solve(m, (p * r).sum(axis=-1)[..., None])[..., 0]
-
-
 def _coverage(data: tuple, xi: float, method: str) -> float:
     est, p, r = data
     result = solve(est, xi=xi, gamma=GAMMA, method=method)
-    return float((_true_q(p, r, result.policy) >= result.q_u.ravel()).mean())
+    return float((exact_q(p, r, result.policy, GAMMA) >= result.q_u.ravel()).mean())
 
 
 @pytest.mark.parametrize("xi", [0.5, 1.0, 2.0])
