@@ -103,6 +103,42 @@ def act(client: httpx.Client, policy_id: str, states: list[list[float]]) -> Any:
 # ~2 server starts, a worker process's start and a 3 s solve; the bound is generous because
 # the job worker's start (imports) takes many seconds on a loaded 2-core machine.
 @pytest.mark.timeout(120)
+def wait_iterating(client: httpx.Client, job_id: str) -> None:
+    """Wait until the job runs and has reported a solver iteration."""
+
+    def iterating() -> dict[str, Any] | None:
+        job: dict[str, Any] = client.get(f"/v1/jobs/{job_id}").json()
+        assert job["status"] in ("queued", "running"), job
+        return job if job["status"] == "running" and (job["iteration"] or 0) >= 1 else None
+
+    until(iterating, "node a's solve to report an iteration")
+
+
+def wait_ended(client: httpx.Client, job_id: str) -> dict[str, Any]:
+    """The job once it is neither queued nor running (bounded by the lease and some slack)."""
+
+    def ended() -> dict[str, Any] | None:
+        job: dict[str, Any] = client.get(f"/v1/jobs/{job_id}").json()
+        return None if job["status"] in ("queued", "running") else job
+
+    return until(ended, "node b to fail the dead node's job", timeout=LEASE_S + 20.0)
+
+
+def assert_failed_by_lease(job: dict[str, Any], waited: float, heartbeat_at: str) -> str:
+    """Node b failed node a's job within the bound, naming a beat no older than ``heartbeat_at``.
+
+    Returns:
+        The job's error detail.
+    """
+    assert job["status"] == "failed", job
+    assert waited <= LEASE_S + HEARTBEAT_S + SLACK_S, waited
+    detail: str = job["error"]["detail"]
+    assert detail.startswith("node nd_a stopped heartbeating at "), detail
+    last_beat = detail.removeprefix("node nd_a stopped heartbeating at ").split(";")[0]
+    assert last_beat >= heartbeat_at
+    return detail
+
+
 def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_other(
     tmp_path: Path, postgres_url: str
 ) -> None:
@@ -134,12 +170,7 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
             on_a, slow_model, xi=1.0, gamma=0.99, method="full", objective="certain-optimal"
         )
 
-        def iterating() -> dict[str, Any] | None:
-            job: dict[str, Any] = on_b.get(f"/v1/jobs/{slow['job_id']}").json()
-            assert job["status"] in ("queued", "running"), job
-            return job if job["status"] == "running" and (job["iteration"] or 0) >= 1 else None
-
-        until(iterating, "node a's solve to report an iteration")
+        wait_iterating(on_b, slow["job_id"])
         # The lease is not part of the API: read it from the database.
         leased = Store(postgres_url).get_job(slow["job_id"])
         assert leased is not None
@@ -148,18 +179,8 @@ def test_two_nodes_share_the_work_and_a_killed_nodes_solve_is_failed_by_the_othe
         a.kill()
         killed = time.monotonic()
 
-        def ended() -> dict[str, Any] | None:
-            job: dict[str, Any] = on_b.get(f"/v1/jobs/{slow['job_id']}").json()
-            return None if job["status"] in ("queued", "running") else job
-
-        job = until(ended, "node b to fail the dead node's job", timeout=LEASE_S + 20.0)
-        waited = time.monotonic() - killed
-        assert job["status"] == "failed", job
-        assert waited <= LEASE_S + HEARTBEAT_S + SLACK_S, waited
-        detail = job["error"]["detail"]
-        assert detail.startswith("node nd_a stopped heartbeating at "), detail
-        last_beat = detail.removeprefix("node nd_a stopped heartbeating at ").split(";")[0]
-        assert last_beat >= leased.heartbeat_at
+        job = wait_ended(on_b, slow["job_id"])
+        detail = assert_failed_by_lease(job, time.monotonic() - killed, leased.heartbeat_at)
         policy = on_b.get(f"/v1/policies/{slow['id']}")
         assert policy.status_code == 409
         assert detail in policy.json()["detail"]

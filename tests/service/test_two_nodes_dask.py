@@ -37,12 +37,12 @@ from tests.service.test_crash import (
     wait_job,
 )
 from tests.service.test_two_nodes import (
-    HEARTBEAT_S,
-    LEASE_S,
-    SLACK_S,
     act,
+    assert_failed_by_lease,
     node_env,
     two_nodes,
+    wait_ended,
+    wait_iterating,
 )
 
 
@@ -127,12 +127,7 @@ def test_two_nodes_on_one_dask_cluster_share_the_work_and_a_killed_nodes_job_end
                 on_a, slow_model, xi=1.0, gamma=0.99, method="full", objective="certain-optimal"
             )
 
-            def iterating() -> dict[str, Any] | None:
-                job: dict[str, Any] = on_b.get(f"/v1/jobs/{slow['job_id']}").json()
-                assert job["status"] in ("queued", "running"), job
-                return job if job["status"] == "running" and (job["iteration"] or 0) >= 1 else None
-
-            until(iterating, "node a's solve to report an iteration")
+            wait_iterating(on_b, slow["job_id"])
             leased = Store(postgres_url).get_job(slow["job_id"])
             assert leased is not None
             assert (leased.owner_node, leased.heartbeat_at is not None) == ("nd_a", True)
@@ -147,20 +142,11 @@ def test_two_nodes_on_one_dask_cluster_share_the_work_and_a_killed_nodes_job_end
                 a.kill()
                 killed = time.monotonic()
 
-                def ended() -> dict[str, Any] | None:
-                    job: dict[str, Any] = on_b.get(f"/v1/jobs/{slow['job_id']}").json()
-                    return None if job["status"] in ("queued", "running") else job
-
-                job = until(ended, "node b to fail the dead node's job", timeout=LEASE_S + 20.0)
+                job = wait_ended(on_b, slow["job_id"])
                 waited = time.monotonic() - killed
             finally:
                 os.kill(pid, signal.SIGCONT)
-            assert job["status"] == "failed", job
-            assert waited <= LEASE_S + HEARTBEAT_S + SLACK_S, waited
-            detail = job["error"]["detail"]
-            assert detail.startswith("node nd_a stopped heartbeating at "), detail
-            last_beat = detail.removeprefix("node nd_a stopped heartbeating at ").split(";")[0]
-            assert last_beat >= leased.heartbeat_at
+            detail = assert_failed_by_lease(job, waited, leased.heartbeat_at)
 
             # The orphaned task finds its job no longer running and stops; what it records
             # then changes nothing.
