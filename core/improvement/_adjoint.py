@@ -40,6 +40,7 @@ __all__ = [
     "PolicyValues",
     "cross_moment",
     "improvement_moments",
+    "policy_matrix",
     "policy_q",
     "policy_values",
     "start_variance",
@@ -106,14 +107,21 @@ class ImprovementMoments:
         return float(np.sqrt(self.variance))
 
 
+def policy_matrix(policy: NDArray[np.float64]) -> sp.csr_array:
+    """``π`` as the sparse ``(S, S*A)`` matrix that maps pair rows to cell rows (``Π P = P_π``)."""
+    s, a = policy.shape
+    flat = policy.ravel()
+    used = np.flatnonzero(flat)
+    return sp.csr_array((flat[used], (used // a, used)), shape=(s, s * a))
+
+
 class _PolicySystem:
     """``A = I − γ P_π`` over the S cells (terminal dropped), as sparse plus rank one."""
 
     def __init__(self, estimate: Estimate, policy: NDArray[np.float64], gamma: float) -> None:
-        s, n = estimate.n_states, estimate.n_pairs
+        s = estimate.n_states
         flat = policy.ravel()
-        used = np.flatnonzero(flat)
-        pi_mat = sp.csr_array((flat[used], (used // estimate.n_actions, used)), shape=(s, n))
+        pi_mat = policy_matrix(policy)
         op = estimate.P
         self.gamma = gamma
         self.sparse = sp.csr_array((pi_mat @ op.sparse)[:, :s])

@@ -17,6 +17,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from core import Estimate
+from core.improvement._adjoint import policy_matrix
 from core.improvement._candidates import constrained_iteration
 
 __all__ = ["pessimistic_q", "pessimistic_spibb_policy"]
@@ -40,13 +41,11 @@ def pessimistic_q(
         worst: The value the unseen mass is worth (reward units).
         gamma: Discount in (0, 1).
     """
-    s, n = estimate.n_states, estimate.n_pairs
+    s = estimate.n_states
     keep = 1.0 - np.asarray(mass, dtype=np.float64)
     p = sp.csr_array(sp.diags_array(keep) @ sp.csr_array(estimate.P.sparse)[:, :s])
     r = keep * estimate.r_mean + (1.0 - keep) * worst
-    flat = policy.ravel()
-    used = np.flatnonzero(flat)
-    pi_mat = sp.csr_array((flat[used], (used // estimate.n_actions, used)), shape=(s, n))
+    pi_mat = policy_matrix(policy)
     system = sp.csc_array(sp.eye_array(s, format="csc") - gamma * (pi_mat @ p))
     v = np.asarray(spla.spsolve(system, pi_mat @ r), dtype=np.float64).reshape(s)
     q: NDArray[np.float64] = (r + gamma * (p @ v)).reshape(s, -1)
