@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,7 +11,13 @@ from scipy.stats import norm
 
 from core.improvement._batch import Improvement
 
-__all__ = ["Candidate", "GuaranteedImprovement", "decide", "top_pairs"]
+__all__ = ["Candidate", "Choice", "GuaranteedImprovement", "decide", "top_pairs"]
+
+Choice = Literal["expected", "bound"]
+"""Which candidate is deployed among those whose bound is positive: ``"expected"`` the one
+with the largest corrected E[ΔV], ``"bound"`` the one with the largest bound. The selection
+correction makes every candidate's bound hold *simultaneously* (at the corrected ξ_K), so
+any rule that looks only at the bounds and the estimates keeps each reported guarantee."""
 
 _TOP_PAIRS = 10
 
@@ -59,8 +66,8 @@ class GuaranteedImprovement:
             today's operation is kept).
         deferred: Shape ``(S,)``; cells where the policy defers to the operators.
         visits: Shape ``(S, A)``; logged transitions per pair (whole log).
-        best: The best candidate's score, whether or not it was deployed (None if no
-            candidate differs from π_b).
+        best: The deployed candidate's score; when today's operation is kept, the score of
+            the candidate with the best bound (None if no candidate differs from π_b).
         collect_more_data: Up to 10 ``(cell, action, share)`` with the largest shares of the
             best candidate's Var ΔV: where more data would raise its bound most.
         candidates: Every candidate's score.
@@ -102,8 +109,9 @@ def decide(
     visits: NDArray[np.float64],
     *,
     n_states: int,
+    choose: Choice = "expected",
 ) -> GuaranteedImprovement:
-    """Score each candidate at ``xi_k`` and deploy the best bound if it is positive.
+    """Score each candidate at ``xi_k``; deploy one whose bound is positive, if any.
 
     Args:
         scored: Per candidate its score (``guaranteed`` not yet set), policy, deferred
@@ -113,6 +121,7 @@ def decide(
         behaviour: Shape ``(S, A)``; what the operators run (the policy when kept).
         visits: Shape ``(S, A)``; logged transitions per pair.
         n_states: S.
+        choose: Which of the candidates with a positive bound is deployed (:data:`Choice`).
 
     Returns:
         The answer for this ξ.
@@ -144,12 +153,16 @@ def decide(
     )
     if not ranked:
         return keep
-    # Best bound first; among equal bounds the one closer to the operators (larger N∧, then
-    # smaller ε).
+    # Ties go to the candidate closer to the operators (larger N∧, then smaller ε).
     best, policy, deferred, pair = max(
         ranked, key=lambda r: (r[0].guaranteed, r[0].threshold, -(r[0].epsilon or 0.0))
     )
     if best.guaranteed > 0:
+        if choose == "expected":
+            best, policy, deferred, pair = max(
+                (r for r in ranked if r[0].guaranteed > 0),
+                key=lambda r: (r[0].expected, r[0].threshold, -(r[0].epsilon or 0.0)),
+            )
         return GuaranteedImprovement(
             policy=np.where(deferred[:, None], behaviour, policy),
             expected=best.expected,

@@ -24,7 +24,10 @@ The method, in four steps (decisions and measurements: docs/decisions.md, bench/
    policy's σ misses (:mod:`~core.improvement._optimism`). With ``holdout > 0`` the
    candidates are built on one part of the log and scored on the rest (time blocks or whole
    episodes); measured honest but weaker, hence off by default.
-4. **Verdict.** ``deploy`` the best candidate if its bound is positive; otherwise keep today's
+4. **Verdict.** ``deploy`` if some candidate's bound is positive: of those, the one expected
+   to gain most (``choose="expected"``, the default; the correction makes the bounds hold
+   simultaneously, so the choice keeps the guarantee) or the one with the best bound
+   (``"bound"``); otherwise keep today's
    operation (ΔV = 0 exactly) with ``collect-more-data`` when the best candidate is expected
    to improve but cannot guarantee it (with the pairs whose data would raise its bound most),
    else ``not-better``.
@@ -41,7 +44,7 @@ from numpy.typing import NDArray
 from core.improvement._adjoint import improvement_moments, policy_values
 from core.improvement._allowance import successor_tallies, unseen_allowance, unseen_mass
 from core.improvement._batch import Batch, Improvement, empirical_behaviour
-from core.improvement._choice import Candidate, GuaranteedImprovement, decide
+from core.improvement._choice import Candidate, Choice, GuaranteedImprovement, decide
 from core.improvement._family import Pessimism, candidate_family
 from core.improvement._model import fallback_reward, fit_observed
 from core.improvement._optimism import optimism
@@ -55,6 +58,7 @@ from core.improvement._simultaneous import (
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_BOOTSTRAP",
+    "DEFAULT_CHOICE",
     "DEFAULT_CORRECTION",
     "DEFAULT_EPSILONS",
     "DEFAULT_PESSIMISM",
@@ -62,6 +66,7 @@ __all__ = [
     "DEFAULT_SPREAD",
     "DEFAULT_THRESHOLDS",
     "Candidate",
+    "Choice",
     "Correction",
     "GuaranteedImprovement",
     "guaranteed_improvement",
@@ -100,6 +105,11 @@ DEFAULT_CORRECTION: Correction = "union"
 DEFAULT_SPREAD = True
 """A candidate's σ is at least the spread of its bootstrap gaps: measured to meet the ξ = 2
 honesty target on Wet Chicken that the union bound alone missed (docs/decisions.md)."""
+
+DEFAULT_CHOICE: Choice = "expected"
+"""Deploy the largest expected gain among the guaranteed candidates (measured on 400 Wet
+Chicken logs: a higher mean and fewer bounds above the truth than the best bound;
+docs/decisions.md, "Which guaranteed candidate is deployed")."""
 
 _HOLDOUT_BLOCKS = 10
 
@@ -148,6 +158,7 @@ def guaranteed_improvements(
     pessimistic_thresholds: tuple[int, ...] = DEFAULT_PESSIMISTIC_THRESHOLDS,
     correction: Correction = DEFAULT_CORRECTION,
     spread: bool = DEFAULT_SPREAD,
+    choose: Choice = DEFAULT_CHOICE,
 ) -> list[GuaranteedImprovement]:
     """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
 
@@ -179,6 +190,7 @@ def guaranteed_improvements(
         correction: The selection correction of ξ (:data:`Correction`).
         spread: Take each candidate's σ as at least the sd of its bootstrap gaps (needs
             ``bootstrap ≥ 2``; the within-candidate selection that a fixed policy's σ misses).
+        choose: Which candidate with a positive bound is deployed (:data:`Choice`).
 
     Returns:
         One :class:`GuaranteedImprovement` per ξ.
@@ -286,7 +298,7 @@ def guaranteed_improvements(
     else:
         corrected = [union_bound_xi(xi, len(scored)) for xi in xis]
     return [
-        decide(scored, xi, xi_k, full_behaviour, visits, n_states=batch.n_states)
+        decide(scored, xi, xi_k, full_behaviour, visits, n_states=batch.n_states, choose=choose)
         for xi, xi_k in zip(xis, corrected, strict=True)
     ]
 
@@ -306,6 +318,7 @@ def guaranteed_improvement(
     epsilons: tuple[float, ...] = DEFAULT_EPSILONS,
     correction: Correction = DEFAULT_CORRECTION,
     spread: bool = DEFAULT_SPREAD,
+    choose: Choice = DEFAULT_CHOICE,
 ) -> Improvement:
     """SigmaQ's method with the signature of the reference methods (one ξ).
 
@@ -325,6 +338,7 @@ def guaranteed_improvement(
         epsilons=epsilons,
         correction=correction,
         spread=spread,
+        choose=choose,
     )[0].to_improvement()
 
 

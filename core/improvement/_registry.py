@@ -41,6 +41,7 @@ def _registered(xi: float) -> Callable[..., Improvement]:
             holdout=float(params.get("holdout", 0.0)),
             correction="max-t" if params.get("maxt", DEFAULT_CORRECTION == "max-t") else "union",
             spread=bool(params.get("spread", DEFAULT_SPREAD)),
+            choose="bound" if params.get("bybound", False) else "expected",
         )
 
     method.__doc__ = f"SigmaQ's guaranteed improvement at ξ = {xi:g} (registry entry)."
@@ -54,5 +55,5 @@ SIGMAQ_METHODS: dict[str, Callable[..., Improvement]] = {
 """SigmaQ's method for the benchmarks' registry, at ξ = 1 and 2 (other keyword arguments of
 the harness, e.g. N∧ or κ of the reference methods, are ignored; ``alpha``, ``pessimism``,
 ``bootstrap`` and ``holdout`` are passed on; ``maxt=0``/``1`` selects the union-bound/max-t
-correction and ``spread=0``/``1`` the bootstrap spread in σ, for comparisons on the same
-seeds)."""
+correction, ``spread=0``/``1`` the bootstrap spread in σ and ``bybound=1`` deploys the best
+bound instead of the largest expected gain, for comparisons on the same seeds)."""
