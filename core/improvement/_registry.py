@@ -11,6 +11,7 @@ from core.improvement._batch import Batch, Improvement
 from core.improvement._guaranteed import (
     DEFAULT_ALPHA,
     DEFAULT_BOOTSTRAP,
+    DEFAULT_CHOICE,
     DEFAULT_CORRECTION,
     DEFAULT_PESSIMISM,
     DEFAULT_SPREAD,
@@ -41,7 +42,7 @@ def _registered(xi: float) -> Callable[..., Improvement]:
             holdout=float(params.get("holdout", 0.0)),
             correction="max-t" if params.get("maxt", DEFAULT_CORRECTION == "max-t") else "union",
             spread=bool(params.get("spread", DEFAULT_SPREAD)),
-            choose="bound" if params.get("bybound", False) else "expected",
+            choose="bound" if params.get("bybound", DEFAULT_CHOICE == "bound") else "expected",
         )
 
     method.__doc__ = f"SigmaQ's guaranteed improvement at ξ = {xi:g} (registry entry)."
