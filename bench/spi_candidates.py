@@ -17,15 +17,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-import core.improvement._guaranteed as guaranteed
 from bench._common import print_environment
-from core.improvement import guaranteed_improvements
+from bench._scored import scored_improvements
 from core.simulators import WetChicken, exact_value, sample_batch, wet_chicken_behaviour
 
 GAMMA = 0.95
@@ -38,31 +36,25 @@ def main() -> None:
     parser.add_argument("--xi", type=float, default=1.0)
     args = parser.parse_args()
     print_environment("SigmaQ's candidates on Wet Chicken: claims against true ΔV")
-    seen: dict[str, Any] = {}
-    decide = guaranteed.decide
-
-    def spy(scored: Any, xi: float, xi_k: float, *rest: Any, **kw: Any) -> Any:
-        seen.update(scored=scored, xi_k=xi_k)
-        return decide(scored, xi, xi_k, *rest, **kw)
-
-    guaranteed.decide = spy  # the candidates' policies are not in the public result
     sim, pi_b = WetChicken(), wet_chicken_behaviour(0.1)
     v_b = exact_value(sim, pi_b, GAMMA)[1]
     chosen_all, best_all = [], []
     for index in range(args.logs):
         rng = np.random.default_rng(np.random.SeedSequence([0, args.size, index]))
         batch = sample_batch(sim, pi_b, steps=args.size, rng=rng)
-        (result,) = guaranteed_improvements(batch, gamma=GAMMA, xis=[args.xi], behaviour=pi_b)
+        ((result, scored, xi_k),) = scored_improvements(
+            batch, gamma=GAMMA, xis=[args.xi], behaviour=pi_b
+        )
         chosen = exact_value(sim, result.to_improvement().acting(pi_b), GAMMA)[1] - v_b
-        print(f"\nlog {index}: ξ_K {seen['xi_k']:.2f}, verdict {result.verdict}")
+        print(f"\nlog {index}: ξ_K {xi_k:.2f}, verdict {result.verdict}")
         print("family             N∧  model gain  allowance  optimism  sigma   bound   true ΔV")
         truths = []
-        for c, policy, deferred, _ in seen["scored"]:
+        for c, policy, deferred, _ in scored:
             acting = np.where(deferred[:, None], pi_b, policy)
             truth = exact_value(sim, acting, GAMMA)[1] - v_b
             truths.append(truth)
             gain = c.expected + c.allowance + c.optimism
-            bound = c.expected - seen["xi_k"] * c.sigma
+            bound = c.expected - xi_k * c.sigma
             print(
                 f"{c.family:<18} {c.threshold:3d} {gain:11.2f} {c.allowance:10.2f} "
                 f"{c.optimism:9.2f} {c.sigma:6.2f} {bound:7.2f} {truth:9.2f}"

@@ -32,9 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 from numpy.typing import NDArray
 
-import core.improvement._guaranteed as guaranteed
 from bench._common import print_environment
-from core.improvement import guaranteed_improvements
+from bench._scored import scored_improvements
 from core.simulators import WetChicken, exact_value, sample_batch, wet_chicken_behaviour
 
 GAMMA = 0.95
@@ -53,20 +52,9 @@ def _one_log(
     """Per candidate ``(member, E[ΔV], σ, true ΔV)``, and the ceiling per support."""
     rng = np.random.default_rng(np.random.SeedSequence([0, size, index]))
     batch = sample_batch(_SIM, _PI_B, steps=size, rng=rng)
-    seen: dict[str, Any] = {}
-    decide = guaranteed.decide
-
-    def spy(scored: Any, *args: Any, **kw: Any) -> Any:
-        seen["scored"] = scored
-        return decide(scored, *args, **kw)
-
-    guaranteed.decide = spy  # the candidates' policies are not in the public result
-    try:
-        guaranteed_improvements(batch, gamma=GAMMA, xis=[1.0], behaviour=_PI_B)
-    finally:
-        guaranteed.decide = decide
+    ((_, scored, _),) = scored_improvements(batch, gamma=GAMMA, xis=[1.0], behaviour=_PI_B)
     rows = []
-    for c, policy, deferred, _ in seen["scored"]:
+    for c, policy, deferred, _ in scored:
         acting = np.where(deferred[:, None], _PI_B, policy)
         rows.append((_member(c), c.expected, c.sigma, exact_value(_SIM, acting, GAMMA)[1] - _V_B))
     visits = batch.action_counts()
