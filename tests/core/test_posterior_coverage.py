@@ -30,7 +30,7 @@ def counts() -> TransitionCounts:
     p_true = rng.dirichlet(np.full(S, 0.7), size=S * A)
     r_true = rng.normal(size=(S * A, S))
     rows = np.repeat(np.arange(S * A), 150)
-    nxt = np.array([rng.choice(S, p=p_true[r]) for r in rows])
+    nxt = (rng.random(rows.size)[:, None] > np.cumsum(p_true[rows], axis=1)).sum(axis=1)
     return TransitionCounts.from_transitions(
         rows // A,
         rows % A,
