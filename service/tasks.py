@@ -102,7 +102,8 @@ def ingest_dataset(
     spec = request.spec
     stats = LogStats()
     parts: list[LogStats] = []
-    # An upload is parsed from a local file (a registered dataset's partitions are files).
+    # An upload is parsed from a local file (on a remote store, the read cache's copy); a
+    # registered dataset from its partitions, named in errors (the client chose them).
     source = None
     if request.paths is None:
         source = artifacts.local_path(f"{prefix}/{SOURCE}")
@@ -113,7 +114,6 @@ def ingest_dataset(
     with artifacts.writing(table_key) as tmp, limits as check:
         writer: pq.ParquetWriter | None = None
         try:
-            # A registered dataset: its partitions, named in errors (the client chose them).
             chunks = (
                 read_log(source, spec, chunk_rows=context.chunk_rows, stats=stats)
                 if source is not None
