@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import norm
+from scipy.special import ndtr
 
 from core.estimate import Estimate, fit
 from core.improvement import (
@@ -166,7 +166,7 @@ def claim_of(
         model, policy, pi_b, gamma=gamma, start=start, behaviour_visits=visits, deferred=deferred
     )
     e, s = mom.expected, mom.sigma
-    prob = float(norm.cdf(e / s)) if s > 0 else float(e > 0)
+    prob = float(ndtr(e / s)) if s > 0 else float(e > 0)
     top = _top(mom.pair_variance)
     return [
         Choice(xi, policy, deferred, e, s, e - xi * s, prob, False, xi, collect_more=top)

@@ -7,7 +7,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import norm
+from scipy.special import ndtr
 
 from core.improvement._batch import Improvement
 
@@ -168,7 +168,7 @@ def decide(
             expected=best.expected,
             sigma=best.sigma,
             guaranteed=best.guaranteed,
-            probability=float(norm.cdf(best.expected / best.sigma)) if best.sigma > 0 else 1.0,
+            probability=float(ndtr(best.expected / best.sigma)) if best.sigma > 0 else 1.0,
             verdict="deploy",
             xi=xi,
             xi_corrected=xi_k,

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import norm
+from scipy.special import ndtr, ndtri
 
 from core import Estimate
 from core.improvement._adjoint import PolicyValues, cross_moment
@@ -111,7 +111,7 @@ def union_bound_xi(xi: float, k: int) -> float:
     """``Φ⁻¹(1 − (1 − Φ(ξ))/K)``: each of K bounds at the level that keeps their union at ξ."""
     if k <= 1:
         return xi
-    return float(norm.isf(norm.sf(xi) / k))
+    return float(-ndtri(ndtr(-xi) / k))
 
 
 def max_t_xi(
@@ -153,5 +153,5 @@ def max_t_xi(
     values, vectors = np.linalg.eigh((corr + corr.T) / 2.0)
     root = vectors * np.sqrt(np.maximum(values, 0.0))
     z = np.random.default_rng(seed).standard_normal((draws, k)) @ root.T
-    c = float(np.quantile(z.max(axis=1), norm.cdf(xi)))
+    c = float(np.quantile(z.max(axis=1), ndtr(xi)))
     return min(max(c, xi), union_bound_xi(xi, k))

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import norm
+from scipy.special import ndtr
 
 from core.grid import Grid
 from core.report.schema import (
@@ -143,7 +143,7 @@ def assemble_report(
     curve = [
         CurvePoint(
             xi=r.xi,
-            confidence=float(norm.cdf(r.xi)),
+            confidence=float(ndtr(r.xi)),
             guaranteed=_f(r.evaluation.start_guaranteed(r.xi)),
             expected=_f(r.evaluation.start_expected),
             sigma=_f(r.evaluation.start_sigma),
@@ -255,7 +255,7 @@ def _solution(
     base = _value("behaviour", behaviour, r.xi)
     summary = Summary(
         xi=r.xi,
-        confidence=float(norm.cdf(r.xi)),
+        confidence=float(ndtr(r.xi)),
         start=start_text,
         evaluation=r.evaluation.method,
         solved=solved,
@@ -288,7 +288,7 @@ def _solution(
         )
     return Solution(
         xi=r.xi,
-        confidence=float(norm.cdf(r.xi)),
+        confidence=float(ndtr(r.xi)),
         cells=cells,
         summary=summary,
         improvement=improvement,
