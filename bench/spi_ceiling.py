@@ -1,6 +1,6 @@
 """What SigmaQ's improvement bound can certify on Wet Chicken, and what the data allow at all.
 
-Two tables over the first ``--logs`` data sets of ``bench/spi.py``'s seeds (π_b given):
+Three tables over the first ``--logs`` data sets of ``bench/spi.py``'s seeds (π_b given):
 
 1. **Calibration per candidate.** For every member of ``core.improvement``'s family, over the
    logs: mean claim E[ΔV] (after the allowance and the bootstrap optimism), mean true ΔV
@@ -12,6 +12,10 @@ Two tables over the first ``--logs`` data sets of ``bench/spi.py``'s seeds (π_b
 2. **Ceiling of the data.** The best deterministic policy of the TRUE MDP that uses only
    pairs the log tried at least k times (value iteration on the true model restricted to
    those pairs): an upper bound for any method that acts only on pairs with k visits.
+3. **Choice.** Per ξ, the mean true value of the deployed policy beside two oracles that
+   know the true MDP: the truly best candidate among those with a positive corrected bound
+   (what a perfect choice rule could deploy with the same guarantees), and the truly best
+   candidate of the family (the family's ceiling, guarantee or not).
 
 Run from the repository root::
 
@@ -37,6 +41,7 @@ from bench._scored import scored_improvements
 from core.simulators import WetChicken, exact_value, sample_batch, wet_chicken_behaviour
 
 GAMMA = 0.95
+XIS = (1.0, 2.0)
 _SUPPORTS = (1, 2, 5, 10, 20)
 _SIM, _PI_B = WetChicken(), wet_chicken_behaviour(0.1)
 _V_B = exact_value(_SIM, _PI_B, GAMMA)[1]
@@ -46,19 +51,30 @@ def _member(c: Any) -> tuple[str, float]:
     return c.family, float(c.threshold if c.epsilon is None else c.epsilon)
 
 
-def _one_log(
-    size: int, index: int
-) -> tuple[list[tuple[tuple[str, float], float, float, float]], list[float]]:
-    """Per candidate ``(member, E[ΔV], σ, true ΔV)``, and the ceiling per support."""
+def _one_log(size: int, index: int) -> tuple[list[Any], list[float], list[list[float]]]:
+    """Per candidate ``(member, E[ΔV], σ, true ΔV)``; the ceiling per support; per ξ the true
+    ΔV of (deployed, best guaranteed candidate, best candidate), each 0 for today's operation.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([0, size, index]))
     batch = sample_batch(_SIM, _PI_B, steps=size, rng=rng)
-    ((_, scored, _),) = scored_improvements(batch, gamma=GAMMA, xis=[1.0], behaviour=_PI_B)
+    answers = scored_improvements(batch, gamma=GAMMA, xis=list(XIS), behaviour=_PI_B)
     rows = []
-    for c, policy, deferred, _ in scored:
+    for c, policy, deferred, _ in answers[0].candidates:
         acting = np.where(deferred[:, None], _PI_B, policy)
         rows.append((_member(c), c.expected, c.sigma, exact_value(_SIM, acting, GAMMA)[1] - _V_B))
+    choices = []
+    for answer in answers:
+        deployed = exact_value(_SIM, answer.result.to_improvement().acting(_PI_B), GAMMA)[1]
+        guaranteed = [
+            truth
+            for (c, *_), (*_, truth) in zip(answer.candidates, rows, strict=True)
+            if c.expected - answer.xi_corrected * c.sigma > 0
+        ]
+        choices.append(
+            [deployed - _V_B, max(guaranteed, default=0.0), max((r[3] for r in rows), default=0.0)]
+        )
     visits = batch.action_counts()
-    return rows, [_restricted_optimum(visits >= k) for k in _SUPPORTS]
+    return rows, [_restricted_optimum(visits >= k) for k in _SUPPORTS], choices
 
 
 def _restricted_optimum(allowed: NDArray[np.bool_]) -> float:
@@ -90,7 +106,7 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         logs = list(pool.map(_one_log, [args.size] * args.logs, range(args.logs)))
     by_member: dict[tuple[str, float], list[tuple[float, float, float]]] = defaultdict(list)
-    for rows, _ in logs:
+    for rows, _, _ in logs:
         for member, expected, sigma, truth in rows:
             by_member[member].append((expected, sigma, truth))
     print(f"\n### Calibration per candidate, L = {args.size}, {args.logs} logs, π_b given\n")
@@ -105,12 +121,18 @@ def main() -> None:
             f"{(a[:, 0] - a[:, 2]).mean():+.2f} | {a[:, 1].mean():.2f} | {z.mean():+.2f} | "
             f"{z.std():.2f} | {(z > 2).mean():.3f} |"
         )
-    ceilings = np.array([c for _, c in logs])
+    ceilings = np.array([c for _, c, _ in logs])
     print(f"\n### Ceiling: best true policy on pairs tried ≥ k times (V^πb = {_V_B:.2f})\n")
     print("| k | mean | worst |")
     print("|---|---|---|")
     for k, column in zip(_SUPPORTS, ceilings.T, strict=True):
         print(f"| {k} | {column.mean():.2f} | {column.min():.2f} |")
+    choices = np.array([c for _, _, c in logs]) + _V_B  # (logs, ξ, 3)
+    print("\n### Choice: mean true value of the deployed policy and of two oracles\n")
+    print("| ξ | deployed | best guaranteed candidate | best candidate |")
+    print("|---|---|---|---|")
+    for xi, block in zip(XIS, choices.transpose(1, 0, 2), strict=True):
+        print(f"| {xi:g} | " + " | ".join(f"{m:.2f}" for m in block.mean(axis=0)) + " |")
 
 
 if __name__ == "__main__":
