@@ -40,25 +40,11 @@ from core.logs import read_log
 from core.pipeline import fit_model, solve_model
 from core.report import Report
 from core.serving import PolicyLookup
-from core.simulators.tank import Tank, TankPolicy, TankState
+from core.simulators.tank import Tank, TankPolicy, TankState, pipeline_spec
 from core.spec import PipelineSpec
 
 GAMMA = 0.95
-SPEC = {
-    "log": {
-        "format": "csv", "state": ["level", "inflow", "valve"], "action": "valve_step",
-        "reward": "reward", "episode": "run_id", "time": "step",
-        "terminated": "terminated", "truncated": "truncated",
-    },
-    "grid": {
-        "dims": [
-            {"name": "level", "kind": "uniform", "bins": 8, "low": 0.2, "high": 1.8},
-            {"name": "inflow", "kind": "uniform", "bins": 4, "low": 0.1, "high": 0.9},
-            {"name": "valve", "kind": "uniform", "bins": 5, "low": 0.0, "high": 1.0},
-        ]
-    },
-    "solve": {"xi": [0.0, 1.0], "gamma": GAMMA},
-}  # fmt: skip
+SPEC = pipeline_spec([0.0, 1.0], GAMMA)
 
 
 def _return(run: pd.DataFrame) -> float:

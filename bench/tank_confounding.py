@@ -16,10 +16,11 @@ Per seeded log (the same logs as ``bench/closed_loop_tank.py``), this script:
 - runs the recommendation in closed loop against the operators on common seeds twice: as
   the pipeline deploys it, and with the flagged cells handed back to the operators.
 
-The second run is a diagnosis, not a method: its policy has no guarantee of its own. If the
-loss disappears when the flagged cells are deferred, the wrong deploy is the grid's
-confounding, and a fit-time check of this kind is the remedy to build (docs/decisions.md,
-"The tank's wrong deploy").
+The second run is a diagnosis, not a method: its policy has no guarantee of its own. It
+showed the wrong deploy to be the grid's confounding (docs/decisions.md, "The tank's wrong
+deploy"). The pipeline now runs the same test at fit time (:mod:`core.within_cell`) and
+keeps the operators in the flagged cells, so "of them flagged" is 0 for any deploy it makes.
+This script keeps the check of that, with its own ANOVA on the raw log.
 
     nice .venv/bin/python bench/tank_confounding.py [--runs 30] [--logs 4] [--episodes 40]
 """
@@ -38,9 +39,9 @@ from numpy.typing import NDArray
 from scipy.stats import f_oneway
 
 from bench._common import print_environment
-from bench.closed_loop_tank import SPEC, _closed_loop, _policy, _solve
+from bench.closed_loop_tank import _closed_loop, _policy, _solve
 from core.serving import PolicyLookup
-from core.simulators.tank import Tank, TankPolicy, TankState
+from core.simulators.tank import Tank, TankPolicy, TankState, pipeline_spec
 from core.spec import PipelineSpec
 
 MIN_VISITS = 5
@@ -49,8 +50,13 @@ LEVEL = 0.01
 """Family-wise level per cell (Bonferroni over the grid's dimensions)."""
 
 
+SPEC = PipelineSpec.model_validate(pipeline_spec([1.0]))
+"""The tank's pipeline spec (its uniform 8 × 4 × 5 grid), solved at ξ = 1."""
+
+
 def _dims() -> list[tuple[str, int, float, float]]:
-    return [(d["name"], d["bins"], d["low"], d["high"]) for d in SPEC["grid"]["dims"]]  # type: ignore[index]
+    dims = SPEC.grid.dims if SPEC.grid is not None else []
+    return [(d.name, d.bins, d.low, d.high) for d in dims]
 
 
 def _cells_and_positions(
@@ -104,7 +110,7 @@ def main() -> None:
     args = parser.parse_args()
     print_environment("bench/tank_confounding.py")
     tank = Tank()
-    spec = PipelineSpec.model_validate(SPEC)
+    spec = SPEC
     print(
         "\n| log | verdict ξ=1 | cells changed | of them flagged | flagged in all "
         "| Δ as deployed | Δ flagged cells deferred |"

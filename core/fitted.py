@@ -27,6 +27,7 @@ from core.grid import DEFAULT_MAX_CELLS, Grid, fit_grid, resolved_spec
 from core.improvement import Batch
 from core.log_pass import Episodes, Holdout, Steps, Tally, tally
 from core.spec import EstimatorSpec, GridSpec, LogSpec
+from core.within_cell import PositionMoments, confounded_cells
 
 __all__ = ["FitProgress", "FittedModel", "Source", "fit_model"]
 
@@ -94,6 +95,17 @@ class FittedModel:
             n_actions=self.grid.n_actions,
         )
 
+    def confounded_cells(self) -> NDArray[np.bool_]:
+        """Shape ``(S,)``: cells where the operators act on the position within the cell.
+
+        :func:`core.within_cell.confounded_cells`; none without a binned dimension or for a
+        model stored before the positions were kept.
+        """
+        positions = self.tally.positions
+        if positions is None:
+            return np.zeros(self.grid.n_cells, dtype=bool)
+        return confounded_cells(positions, self.grid.n_actions)
+
     def estimate(self) -> Estimate:
         """The model's estimate under its estimator spec."""
         transitions, rewards = self.estimator.to_core()
@@ -119,6 +131,14 @@ class FittedModel:
                 {}
                 if t.steps is None
                 else {f"steps.{name}": getattr(t.steps, name) for name in Steps.FIELDS}
+            ),
+            **(
+                {}
+                if t.positions is None
+                else {
+                    f"positions.{name}": getattr(t.positions, name)
+                    for name in PositionMoments.FIELDS
+                }
             ),
         }
 
@@ -177,6 +197,7 @@ class FittedModel:
                 int(metadata["clipped_successors"]),
                 int(metadata["clipped_actions"]),
                 _stored_steps(arrays),
+                _stored_positions(arrays),
             )
             holdout = Holdout(**metadata["holdout"])
             log = LogSpec.model_validate(metadata["log"])
@@ -204,6 +225,13 @@ def _stored_steps(arrays: Mapping[str, NDArray[Any]]) -> Steps | None:
             for n, t in zip(Steps.FIELDS, dtypes, strict=True)
         )
     )
+
+
+def _stored_positions(arrays: Mapping[str, NDArray[Any]]) -> PositionMoments | None:
+    names = [f"positions.{n}" for n in PositionMoments.FIELDS]
+    if names[0] not in arrays:
+        return None
+    return PositionMoments(*(np.asarray(arrays[n], dtype=np.float64) for n in names))
 
 
 def fit_model(

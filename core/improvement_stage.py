@@ -8,7 +8,9 @@ Steps (docs/decisions.md, "The improvement stage"):
    chosen on the rest only.
 3. The method named by ``solve.improvement.method`` (registry :data:`METHODS`, no if/else
    chain) runs on the training part. SigmaQ's method makes its own claim about
-   ``ΔV = V^π − V^πb`` with the selection correction; for a reference method, and for a
+   ``ΔV = V^π − V^πb`` with the selection correction, and leaves to the operators the cells
+   where they act on the position within the cell (:meth:`FittedModel.confounded_cells`,
+   :mod:`core.within_cell`); for a reference method, and for a
    certain-optimal policy, the claim is the first-order ΔV of the same model (one adjoint
    solve), *uncorrected* — :attr:`Outcome.corrected` says which.
 4. :func:`core.validation.validate` checks the policy on the held-out units (finite-horizon
@@ -77,6 +79,8 @@ class Choice:
             today's operation (what it could not guarantee; the model gain is E[ΔV] before
             the corrections for thin data and for the choice), else None.
         collect_more: Up to 10 ``(cell, action, share of Var ΔV)``.
+        confounded: Cells the method left to the operators because they act there on the
+            position within the cell (:mod:`core.within_cell`), in increasing order.
     """
 
     xi: float
@@ -92,6 +96,7 @@ class Choice:
     method_verdict: str | None = None
     best: tuple[float, float, float, float] | None = None
     collect_more: list[tuple[int, int, float]] = field(default_factory=list)
+    confounded: list[int] = field(default_factory=list)
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,7 +134,10 @@ class Stage:
     method: str
 
 
-Method = Callable[[Batch, Estimate, NDArray[np.float64], SolveSpec], list[Choice]]
+Method = Callable[
+    [Batch, Estimate, NDArray[np.float64], SolveSpec, NDArray[np.bool_]], list[Choice]
+]
+"""``(train, model, start, solve, confounded cells) → one choice per ξ``."""
 
 
 def _deferred(policy: NDArray[np.float64], behaviour: NDArray[np.float64]) -> NDArray[np.bool_]:
@@ -175,9 +183,14 @@ def claim_of(
 
 
 def _sigmaq(
-    train: Batch, model: Estimate, start: NDArray[np.float64], solve: SolveSpec
+    train: Batch,
+    model: Estimate,
+    start: NDArray[np.float64],
+    solve: SolveSpec,
+    confounded: NDArray[np.bool_],
 ) -> list[Choice]:
     p = solve.improvement
+    held = [int(s) for s in np.flatnonzero(confounded)]
     results = guaranteed_improvements(
         train,
         gamma=solve.gamma,
@@ -186,6 +199,7 @@ def _sigmaq(
         alpha=p.alpha,
         pessimism=p.pessimism,
         bootstrap=p.bootstrap,
+        confounded=confounded,
     )
     return [
         Choice(
@@ -211,6 +225,7 @@ def _sigmaq(
                 )
             ),
             collect_more=list(r.collect_more_data),
+            confounded=held,
         )
         for r in results
     ]
@@ -218,8 +233,13 @@ def _sigmaq(
 
 def _reference(name: str) -> Method:
     def method(
-        train: Batch, model: Estimate, start: NDArray[np.float64], solve: SolveSpec
+        train: Batch,
+        model: Estimate,
+        start: NDArray[np.float64],
+        solve: SolveSpec,
+        confounded: NDArray[np.bool_],
     ) -> list[Choice]:
+        # A reference method runs as published: it does not know confounded cells.
         found = REFERENCE_METHODS[name](train, gamma=solve.gamma, **solve.improvement.params())
         policy = np.asarray(found.policy, dtype=np.float64)
         return claim_of(train, model, policy, start, gamma=solve.gamma, xis=solve.xis)
@@ -277,7 +297,7 @@ def improve(
         tell(FIT)
         model = fit_observed(counts, alpha=spec.alpha, gamma=solve.gamma)
         tell(solve_stage(1, n, n))
-        choices = METHODS[spec.method](split.train, model, start, solve)
+        choices = METHODS[spec.method](split.train, model, start, solve, fitted.confounded_cells())
         name: str = spec.method
     else:
         model = fit(counts, *fitted.estimator.to_core())

@@ -31,6 +31,7 @@ from core import table
 from core.counts import TransitionCounts
 from core.errors import LogReadError, SpecError
 from core.grid import Grid
+from core.within_cell import PositionMoments
 
 __all__ = ["Episodes", "Holdout", "Steps", "Tally", "tally"]
 
@@ -150,6 +151,10 @@ class Tally:
             time series these are mostly the next row's state again).
         clipped_actions: Continuous actions outside a binned action's edges.
         steps: Every transition (None for a model stored before they were kept).
+        positions: Per pair, the moments of every transition's position within its cell
+            (:mod:`core.within_cell`; held-out episodes included, as they describe the
+            operators, not the fit); None without a binned dimension, or for a model
+            stored before they were kept.
     """
 
     counts: TransitionCounts
@@ -161,6 +166,7 @@ class Tally:
     clipped_successors: int
     clipped_actions: int
     steps: Steps | None = None
+    positions: PositionMoments | None = None
 
 
 class _CountStack:
@@ -205,6 +211,7 @@ class _Acc:
     clipped_rows: int = 0
     clipped_successors: int = 0
     clipped_actions: int = 0
+    positions: PositionMoments | None = None
 
 
 def tally(
@@ -232,6 +239,8 @@ def tally(
     s_cols = table.state_columns(grid.names)
     ns_cols = table.next_state_columns(grid.names)
     acc = _Acc(_CountStack(grid.n_cells, grid.n_actions), np.zeros(len(grid.dims), np.int64))
+    if not all(d.discrete for d in grid.dims):
+        acc.positions = PositionMoments.empty(grid.n_cells * grid.n_actions, len(grid.dims))
     for chunk in chunks:
         _add_chunk(acc, chunk, grid, rule, s_cols, ns_cols)
         if progress is not None:
@@ -246,6 +255,7 @@ def tally(
         acc.clipped_successors,
         acc.clipped_actions,
         _steps(acc),
+        acc.positions,
     )
 
 
@@ -275,7 +285,8 @@ def _add_chunk(
     terminated = chunk[table.TERMINATED].to_numpy(dtype=bool)
     nexts = chunk[ns_cols].to_numpy(dtype=np.float64)
 
-    cell, clipped_dims = grid.locate_dims(chunk[s_cols].to_numpy(dtype=np.float64))
+    states = chunk[s_cols].to_numpy(dtype=np.float64)
+    cell, clipped_dims = grid.locate_dims(states)
     state = grid.ravel(cell)
     acc.clipped += np.count_nonzero(clipped_dims, axis=0)
     acc.clipped_rows += int(np.count_nonzero(clipped_dims.any(axis=1)))
@@ -312,6 +323,11 @@ def _add_chunk(
             x[is_transition] for x in (state, action_index, reward, next_cell, terminated, episode)
         )
     )
+    if acc.positions is not None:
+        acc.positions.add(
+            (state * grid.n_actions + action_index)[is_transition],
+            grid.positions(states[is_transition], cell[is_transition]),
+        )
     if not keep.all():
         state, action, next_cell = state[keep], action[keep], next_cell[keep]
         reward, terminated, action_index = reward[keep], terminated[keep], action_index[keep]

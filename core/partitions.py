@@ -43,6 +43,7 @@ from core.log_pass import Episodes, Holdout, Steps, Tally, tally
 from core.logs import LogStats, read_log
 from core.logs.reader import DEFAULT_CHUNK_ROWS
 from core.spec import EstimatorSpec, GridSpec, LogSpec
+from core.within_cell import PositionMoments
 
 __all__ = [
     "Mapper",
@@ -155,7 +156,19 @@ def merge(parts: Sequence[PartitionCounts], holdout: Holdout | None = None) -> T
         sum(t.clipped_successors for t in tallies),
         sum(t.clipped_actions for t in tallies),
         steps,
+        _merge_positions(tallies),
     )
+
+
+def _merge_positions(tallies: Sequence[Tally]) -> PositionMoments | None:
+    """Sums of the partitions' position moments (every transition's, as in one pass)."""
+    parts = [t.positions for t in tallies if t.positions is not None]
+    if len(parts) < len(tallies):
+        return None
+    out = parts[0]
+    for p in parts[1:]:
+        out = out + p
+    return out
 
 
 def _fitted_counts(steps: Steps, rule: Holdout, like: TransitionCounts) -> TransitionCounts:

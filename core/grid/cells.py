@@ -127,6 +127,16 @@ class Dimension:
         idx = np.searchsorted(self.points, x, side="right") - 1
         return np.clip(idx, 0, self.size - 1).astype(np.int64), clipped
 
+    def position(self, x: NDArray[np.float64], index: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Where each value lies within its bin ``index``: 0 at the lower edge, 1 at the upper.
+
+        Clipped values sit at the border; a discrete dimension has no inside (NaN).
+        """
+        if self.discrete:
+            return np.full(x.shape, np.nan)
+        low, high = self.points[index], self.points[index + 1]
+        return np.asarray(np.clip((x - low) / (high - low), 0.0, 1.0), dtype=np.float64)
+
     def bounds(self, index: int) -> tuple[float, float]:
         """``(low, high)`` of bin ``index``; ``(v, v)`` for a discrete value ``v``."""
         if self.discrete:
@@ -203,6 +213,17 @@ class Grid:
         for k, dim in enumerate(self.dims):
             idx[:, k], clipped[:, k] = dim.locate(x[:, k])
         return idx, clipped
+
+    def positions(self, states: ArrayLike, index: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Shape ``(n, d)``: each state's position within its cell, per dimension.
+
+        See :meth:`Dimension.position`; ``index`` comes from :meth:`locate_dims`.
+        """
+        x = self._check_states(states)
+        out = np.empty(x.shape)
+        for k, dim in enumerate(self.dims):
+            out[:, k] = dim.position(x[:, k], index[:, k])
+        return out
 
     def ravel(self, index: NDArray[np.int64]) -> NDArray[np.int64]:
         """Cell ids, shape ``(n,)``, of per-dimension bin indices ``index`` of shape ``(n, d)``."""

@@ -6,6 +6,9 @@ improvement"): Π≤b-SPIBB on the model for thresholds N∧
 pessimistic model (:mod:`~core.improvement._pessimistic`), and Approx-Soft-SPIBB for error
 budgets ε (:func:`~core.improvement._candidates.soft_spibb_policy`). Every member is a
 construction from a model alone, so that the optimism bootstrap rebuilds it on redrawn logs.
+Every member keeps π_b in the *confounded* cells, where the operators act on what the grid
+does not show (:mod:`core.within_cell`): the model of a pair there describes the positions
+where the operators chose it, not those a new policy would meet.
 """
 
 from __future__ import annotations
@@ -44,19 +47,27 @@ def candidate_family(
     pessimism: Pessimism,
     *,
     gamma: float,
+    confounded: NDArray[np.bool_] | None = None,
 ) -> list[tuple[str, int, float | None, Build]]:
     """``(family, N∧ or 0, ε or None, construction from a model)`` of every candidate.
 
     The construction is a function of the model only (bootstrapped pairs and pair errors are
     fixed by the log's pair totals, which the optimism bootstrap keeps), so the same one
-    builds the candidate and its redrawn copies.
+    builds the candidate and its redrawn copies. ``confounded`` (shape ``(S,)``) marks the
+    cells where every candidate keeps π_b (None: none).
     """
+    held = np.zeros(visits.shape[0], dtype=bool) if confounded is None else confounded
     out: list[tuple[str, int, float | None, Build]] = [
         (
             "pi-leq-b-spibb",
             t,
             None,
-            partial(_spibb, behaviour=behaviour, bootstrapped=visits < t, gamma=gamma),
+            partial(
+                _spibb,
+                behaviour=behaviour,
+                bootstrapped=(visits < t) | held[:, None],
+                gamma=gamma,
+            ),
         )
         for t in sorted({int(t) for t in thresholds})
     ]
@@ -68,7 +79,7 @@ def candidate_family(
             partial(
                 pessimistic_spibb_policy,
                 behaviour=behaviour,
-                bootstrapped=visits < t,
+                bootstrapped=(visits < t) | held[:, None],
                 mass=pessimism.mass,
                 worst=pessimism.worst,
                 gamma=gamma,
@@ -82,7 +93,7 @@ def candidate_family(
             "approx-soft-spibb",
             0,
             e,
-            partial(_soft, behaviour=behaviour, errors=errors, epsilon=e, gamma=gamma),
+            partial(_soft, behaviour=behaviour, errors=errors, epsilon=e, gamma=gamma, held=held),
         )
         for e in sorted({float(e) for e in epsilons})
     ]
@@ -106,5 +117,8 @@ def _soft(
     errors: NDArray[np.float64],
     epsilon: float,
     gamma: float,
+    held: NDArray[np.bool_],
 ) -> NDArray[np.float64]:
-    return soft_spibb_policy(model, behaviour, errors, epsilon, gamma=gamma)
+    # Soft-SPIBB's budget has no "never here"; its policy is reset to π_b in held cells.
+    policy = soft_spibb_policy(model, behaviour, errors, epsilon, gamma=gamma)
+    return np.where(held[:, None], behaviour, policy)

@@ -159,6 +159,7 @@ def guaranteed_improvements(
     correction: Correction = DEFAULT_CORRECTION,
     spread: bool = DEFAULT_SPREAD,
     choose: Choice = DEFAULT_CHOICE,
+    confounded: NDArray[np.bool_] | None = None,
 ) -> list[GuaranteedImprovement]:
     """SigmaQ's safe improvement over the operators for several ξ (one candidate family).
 
@@ -191,6 +192,9 @@ def guaranteed_improvements(
         spread: Take each candidate's σ as at least the sd of its bootstrap gaps (needs
             ``bootstrap ≥ 2``; the within-candidate selection that a fixed policy's σ misses).
         choose: Which candidate with a positive bound is deployed (:data:`Choice`).
+        confounded: Shape ``(S,)``; cells where the operators act on what the grid does not
+            show (:func:`core.within_cell.confounded_cells`): every candidate leaves them to
+            the operators. None: no cell.
 
     Returns:
         One :class:`GuaranteedImprovement` per ξ.
@@ -239,6 +243,7 @@ def guaranteed_improvements(
         n_build,
         pessimistic,
         gamma=gamma,
+        confounded=confounded,
     ):
         policy = construct(model_build)
         deferred = _deferred_cells(policy, pi_build)

@@ -203,6 +203,13 @@ def _improvement(model: FittedModel, outcome: Outcome, method: str) -> Improveme
     # rejected and every cell handed back to the operators: ΔV = 0 exactly, and the rejected
     # claim's figures stay only in the reason, named as such.
     rejected = status == "contradicted" and bool(c.deferred.all())
+    if c.confounded:
+        held = np.asarray(c.confounded, dtype=np.int64)
+        reason += (
+            f" {held.size} cells are left to the operators because their action there depends "
+            "on where in the cell the plant is, which the grid does not show; finer bins "
+            f"there (cells {_examples(model, held)}) would let SigmaQ improve on them."
+        )
     return ImprovementInfo(
         method=method,
         verdict=word,
@@ -218,6 +225,7 @@ def _improvement(model: FittedModel, outcome: Outcome, method: str) -> Improveme
         validation=text,
         deferred_cells=int(c.deferred.sum()),
         collect_more=more if word == "collect-more-data" else [],
+        confounded_cells=list(c.confounded),
     )
 
 

@@ -210,6 +210,15 @@ class ImprovementInfo(_Model):
     collect_more: list[CollectMore] = Field(
         description="Where more data would raise the bound most (with 'collect-more-data')."
     )
+    confounded_cells: list[int] = Field(
+        default_factory=list,
+        description=(
+            "Row-major cell ids where the operators' action depends on where in the cell the "
+            "plant is (a within-cell test of the log): the cell model there is confounded, so "
+            "SigmaQ's method leaves these cells to the operators. Finer bins there would let "
+            "it improve on them."
+        ),
+    )
 
 
 class Convergence(_Model):

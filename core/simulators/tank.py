@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-__all__ = ["Tank", "TankPolicy", "TankState"]
+__all__ = ["Tank", "TankPolicy", "TankState", "pipeline_spec"]
 
 TankState = tuple[float, float, float]
 """``(level, inflow, valve)``."""
@@ -40,6 +40,25 @@ STEPS = 200
 OFFSET = 10.0
 TRIP_PENALTY = 100.0
 LEVEL_LIMITS = (0.2, 1.8)
+
+
+def pipeline_spec(xis: list[float], gamma: float = 0.95) -> dict[str, object]:
+    """The tank's log as a plant's CSV (:meth:`Tank.run`'s columns) on its 8 × 4 × 5 grid."""
+    return {
+        "log": {
+            "format": "csv", "state": ["level", "inflow", "valve"], "action": "valve_step",
+            "reward": "reward", "episode": "run_id", "time": "step",
+            "terminated": "terminated", "truncated": "truncated",
+        },
+        "grid": {
+            "dims": [
+                {"name": "level", "kind": "uniform", "bins": 8, "low": 0.2, "high": 1.8},
+                {"name": "inflow", "kind": "uniform", "bins": 4, "low": 0.1, "high": 0.9},
+                {"name": "valve", "kind": "uniform", "bins": 5, "low": 0.0, "high": 1.0},
+            ]
+        },
+        "solve": {"xi": xis, "gamma": gamma},
+    }  # fmt: skip
 
 
 class Tank:

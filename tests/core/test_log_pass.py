@@ -193,3 +193,35 @@ def test_an_episode_resumed_in_a_later_chunk_is_refused() -> None:
     )
     with pytest.raises(LogReadError, match=f"^{re.escape(msg)}$"):
         tally([head, log[log["episode"] == 1].iloc[:1]], _grid())
+
+
+def test_position_moments_are_those_of_every_transitions_place_in_its_bin() -> None:
+    log = _log(seed=2)
+    whole = tally([log], _grid())
+    parts = tally([log.iloc[i : i + 5] for i in range(0, len(log), 5)], _grid())
+    assert whole.positions is not None
+    assert parts.positions is not None
+    n, total = np.zeros((18, 2)), np.zeros((18, 2))
+    for _, r in log.iterrows():
+        if np.isnan(r["action"]) or (np.isnan(r["ns.x"]) and not r["terminated"]):
+            continue
+        pair = _cell(r["s.x"], r["s.y"]) * 3 + int(r["action"]) + 1
+        x = r["s.x"]
+        n[pair, 0] += 1
+        total[pair, 0] += min(max(x - min(max(np.floor(x), 0), 2), 0.0), 1.0)
+    # x is binned (positions in [0, 1], clipped at the borders); y is discrete (none).
+    np.testing.assert_array_equal(whole.positions.n, n)
+    np.testing.assert_allclose(whole.positions.total, total, rtol=1e-12, atol=1e-12)
+    for name in ("n", "total", "squares"):
+        np.testing.assert_allclose(
+            getattr(parts.positions, name), getattr(whole.positions, name), rtol=1e-12
+        )
+
+
+def test_a_grid_of_discrete_values_only_keeps_no_positions() -> None:
+    grid = Grid(
+        (Dimension("y", "discrete", np.array([0.0, 1.0])),),
+        Dimension("action", "discrete", np.array([-1.0, 0.0, 1.0])),
+    )
+    log = _log(seed=3).drop(columns=["s.x", "ns.x"])
+    assert tally([log], grid).positions is None

@@ -117,6 +117,12 @@ def test_partitioned_counts_equal_the_single_file_counts_exactly(fmt, tmp_path):
     assert single.steps is not None
     for name in merged.steps.FIELDS:
         np.testing.assert_array_equal(getattr(merged.steps, name), getattr(single.steps, name))
+    assert merged.positions is not None
+    assert single.positions is not None
+    for name in merged.positions.FIELDS:
+        np.testing.assert_allclose(
+            getattr(merged.positions, name), getattr(single.positions, name), rtol=1e-12
+        )
     assert (merged.rows, merged.dropped) == (single.rows, single.dropped)
     stats = merge_stats([p.stats for p in parts])
     assert (stats.rows, stats.episodes, stats.transitions) == (

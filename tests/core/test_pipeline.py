@@ -1,5 +1,3 @@
-import io
-import json
 import re
 from collections.abc import Callable, Iterator
 
@@ -11,6 +9,7 @@ from core.errors import SpecError
 from core.estimate import DirichletTransitions, MeanRewards, fit
 from core.pipeline import FittedModel, act, fit_model, solve_model
 from core.spec import EstimatorSpec, GridSpec, LogSpec, PipelineSpec, SolveSpec, parse_spec
+from tests.core._stored import stored_parts
 
 TABLE1 = {
     "log": {
@@ -297,12 +296,7 @@ def test_a_sweep_gives_one_solution_per_xi_and_the_percentile_curve() -> None:
 def test_a_fitted_model_survives_npz_and_json_without_pickle() -> None:
     specs = _walk_specs()
     model = _fit(_walk_log(_markov_step, episodes=30, length=60, seed=5), specs, holdout=0.2)
-    buf = io.BytesIO()
-    np.savez(buf, **model.to_arrays())
-    buf.seek(0)
-    with np.load(buf, allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    back = FittedModel.from_parts(arrays, json.loads(json.dumps(model.to_metadata())))
+    back = FittedModel.from_parts(*stored_parts(model))
     a = solve_model(model, specs[3])
     b = solve_model(back, specs[3])
     assert a.model_dump() == b.model_dump()
