@@ -207,8 +207,9 @@ def _improvement(model: FittedModel, outcome: Outcome, method: str) -> Improveme
         held = np.asarray(c.confounded, dtype=np.int64)
         reason += (
             f" {held.size} cells are left to the operators because their action there depends "
-            "on where in the cell the plant is, which the grid does not show; finer bins "
-            f"there (cells {_examples(model, held)}) would let SigmaQ improve on them."
+            "on where in the cell the plant is, which the grid does not show; a bin edge where "
+            f"the operators switch (cells {_examples(model, held)}) would let the model "
+            "describe them."
         )
     return ImprovementInfo(
         method=method,

@@ -215,8 +215,8 @@ class ImprovementInfo(_Model):
         description=(
             "Row-major cell ids where the operators' action depends on where in the cell the "
             "plant is (a within-cell test of the log): the cell model there is confounded, so "
-            "SigmaQ's method leaves these cells to the operators. Finer bins there would let "
-            "it improve on them."
+            "SigmaQ's method leaves these cells to the operators. A bin edge where the "
+            "operators switch would let the model describe them."
         ),
     )
 
