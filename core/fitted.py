@@ -104,7 +104,7 @@ class FittedModel:
         positions = self.tally.positions
         if positions is None:
             return np.zeros(self.grid.n_cells, dtype=bool)
-        return confounded_cells(positions, self.grid.n_actions)
+        return confounded_cells(positions, self.grid.n_cells, self.grid.n_actions)
 
     def estimate(self) -> Estimate:
         """The model's estimate under its estimator spec."""
@@ -228,10 +228,13 @@ def _stored_steps(arrays: Mapping[str, NDArray[Any]]) -> Steps | None:
 
 
 def _stored_positions(arrays: Mapping[str, NDArray[Any]]) -> PositionMoments | None:
-    names = [f"positions.{n}" for n in PositionMoments.FIELDS]
-    if names[0] not in arrays:
+    pairs, *sums = (f"positions.{n}" for n in PositionMoments.FIELDS)
+    if pairs not in arrays:
         return None
-    return PositionMoments(*(np.asarray(arrays[n], dtype=np.float64) for n in names))
+    return PositionMoments(
+        np.asarray(arrays[pairs], dtype=np.int64),
+        *(np.asarray(arrays[n], dtype=np.float64) for n in sums),
+    )
 
 
 def fit_model(

@@ -240,7 +240,7 @@ def tally(
     ns_cols = table.next_state_columns(grid.names)
     acc = _Acc(_CountStack(grid.n_cells, grid.n_actions), np.zeros(len(grid.dims), np.int64))
     if not all(d.discrete for d in grid.dims):
-        acc.positions = PositionMoments.empty(grid.n_cells * grid.n_actions, len(grid.dims))
+        acc.positions = PositionMoments.empty(len(grid.dims))
     for chunk in chunks:
         _add_chunk(acc, chunk, grid, rule, s_cols, ns_cols)
         if progress is not None:
@@ -324,9 +324,10 @@ def _add_chunk(
         )
     )
     if acc.positions is not None:
-        acc.positions.add(
+        acc.positions = acc.positions + PositionMoments.of(
             (state * grid.n_actions + action_index)[is_transition],
             grid.positions(states[is_transition], cell[is_transition]),
+            grid.n_cells * grid.n_actions,
         )
     if not keep.all():
         state, action, next_cell = state[keep], action[keep], next_cell[keep]

@@ -209,10 +209,13 @@ def test_position_moments_are_those_of_every_transitions_place_in_its_bin() -> N
         x = r["s.x"]
         n[pair, 0] += 1
         total[pair, 0] += min(max(x - min(max(np.floor(x), 0), 2), 0.0), 1.0)
-    # x is binned (positions in [0, 1], clipped at the borders); y is discrete (none).
-    np.testing.assert_array_equal(whole.positions.n, n)
-    np.testing.assert_allclose(whole.positions.total, total, rtol=1e-12, atol=1e-12)
-    for name in ("n", "total", "squares"):
+    # x is binned (positions in [0, 1], clipped at the borders); y is discrete (none). A pair
+    # without transitions has no row.
+    tried = np.flatnonzero(n[:, 0])
+    np.testing.assert_array_equal(whole.positions.pairs, tried)
+    np.testing.assert_array_equal(whole.positions.n, n[tried])
+    np.testing.assert_allclose(whole.positions.total, total[tried], rtol=1e-12, atol=1e-12)
+    for name in whole.positions.FIELDS:
         np.testing.assert_allclose(
             getattr(parts.positions, name), getattr(whole.positions, name), rtol=1e-12
         )

@@ -62,6 +62,7 @@ def test_the_positions_survive_npz_and_json(fitted: tuple[PipelineSpec, FittedMo
     arrays, metadata = stored_parts(model)
     back = FittedModel.from_parts(arrays, metadata)
     np.testing.assert_array_equal(back.confounded_cells(), model.confounded_cells())
-    del arrays["positions.n"]  # a model stored before the positions were kept
+    for name in [k for k in arrays if k.startswith("positions.")]:
+        del arrays[name]  # a model stored before the positions were kept
     older = FittedModel.from_parts(arrays, metadata)
     assert not older.confounded_cells().any()
