@@ -153,15 +153,12 @@ def decide(
     )
     if not ranked:
         return keep
-    # Ties go to the candidate closer to the operators (larger N∧, then smaller ε).
-    best, policy, deferred, pair = max(
-        ranked, key=lambda r: (r[0].guaranteed, r[0].threshold, -(r[0].epsilon or 0.0))
-    )
+    best, policy, deferred, pair = max(ranked, key=lambda r: (r[0].guaranteed, *_closer(r[0])))
     if best.guaranteed > 0:
         if choose == "expected":
             best, policy, deferred, pair = max(
                 (r for r in ranked if r[0].guaranteed > 0),
-                key=lambda r: (r[0].expected, r[0].threshold, -(r[0].epsilon or 0.0)),
+                key=lambda r: (r[0].expected, *_closer(r[0])),
             )
         return GuaranteedImprovement(
             policy=np.where(deferred[:, None], behaviour, policy),
@@ -184,6 +181,11 @@ def decide(
     verdict = "collect-more-data" if model_gain > 0 else "not-better"
     top = top_pairs(pair) if verdict == "collect-more-data" else []
     return replace(keep, verdict=verdict, best=best, collect_more_data=top)
+
+
+def _closer(c: Candidate) -> tuple[int, float]:
+    """Tie-break: the candidate closer to the operators ranks higher (larger N∧, smaller ε)."""
+    return c.threshold, -(c.epsilon or 0.0)
 
 
 def top_pairs(pair: NDArray[np.float64]) -> list[tuple[int, int, float]]:

@@ -87,13 +87,14 @@ def candidate_family(
         )
         for t in sorted({int(t) for t in pessimistic_thresholds})
     ]
-    errors = pair_errors(visits)
+    # A held cell's pairs get no error budget, as untried pairs do (infinite error).
+    errors = np.where(held[:, None], np.inf, pair_errors(visits))
     out += [
         (
             "approx-soft-spibb",
             0,
             e,
-            partial(_soft, behaviour=behaviour, errors=errors, epsilon=e, gamma=gamma, held=held),
+            partial(_soft, behaviour=behaviour, errors=errors, epsilon=e, gamma=gamma),
         )
         for e in sorted({float(e) for e in epsilons})
     ]
@@ -117,8 +118,5 @@ def _soft(
     errors: NDArray[np.float64],
     epsilon: float,
     gamma: float,
-    held: NDArray[np.bool_],
 ) -> NDArray[np.float64]:
-    # Soft-SPIBB's budget has no "never here"; its policy is reset to π_b in held cells.
-    policy = soft_spibb_policy(model, behaviour, errors, epsilon, gamma=gamma)
-    return np.where(held[:, None], behaviour, policy)
+    return soft_spibb_policy(model, behaviour, errors, epsilon, gamma=gamma)
