@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 from bench._common import print_environment
-from bench._scored import scored_improvements
+from bench._scored import scored_improvements, true_gains
 from core.simulators import WetChicken, exact_value, sample_batch, wet_chicken_behaviour
 
 GAMMA = 0.95
@@ -42,22 +42,17 @@ def main() -> None:
     for index in range(args.logs):
         rng = np.random.default_rng(np.random.SeedSequence([0, args.size, index]))
         batch = sample_batch(sim, pi_b, steps=args.size, rng=rng)
-        ((result, scored, xi_k),) = scored_improvements(
-            batch, gamma=GAMMA, xis=[args.xi], behaviour=pi_b
-        )
+        (answer,) = scored_improvements(batch, gamma=GAMMA, xis=[args.xi], behaviour=pi_b)
+        result, xi_k = answer.result, answer.xi_corrected
         chosen = exact_value(sim, result.to_improvement().acting(pi_b), GAMMA)[1] - v_b
         print(f"\nlog {index}: ξ_K {xi_k:.2f}, verdict {result.verdict}")
         print("family             N∧  model gain  allowance  optimism  sigma   bound   true ΔV")
-        truths = []
-        for c, policy, deferred, _ in scored:
-            acting = np.where(deferred[:, None], pi_b, policy)
-            truth = exact_value(sim, acting, GAMMA)[1] - v_b
-            truths.append(truth)
+        truths = true_gains(answer, sim, pi_b, GAMMA)
+        for c, truth in zip(result.candidates, truths, strict=True):
             gain = c.expected + c.allowance + c.optimism
-            bound = c.expected - xi_k * c.sigma
             print(
                 f"{c.family:<18} {c.threshold:3d} {gain:11.2f} {c.allowance:10.2f} "
-                f"{c.optimism:9.2f} {c.sigma:6.2f} {bound:7.2f} {truth:9.2f}"
+                f"{c.optimism:9.2f} {c.sigma:6.2f} {c.guaranteed:7.2f} {truth:9.2f}"
             )
         chosen_all.append(chosen)
         best_all.append(max(truths, default=0.0))

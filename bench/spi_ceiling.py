@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bench._common import print_environment
-from bench._scored import scored_improvements
+from bench._scored import scored_improvements, true_gains
 from core.simulators import WetChicken, exact_value, sample_batch, wet_chicken_behaviour
 
 GAMMA = 0.95
@@ -58,21 +58,20 @@ def _one_log(size: int, index: int) -> tuple[list[Any], list[float], list[list[f
     rng = np.random.default_rng(np.random.SeedSequence([0, size, index]))
     batch = sample_batch(_SIM, _PI_B, steps=size, rng=rng)
     answers = scored_improvements(batch, gamma=GAMMA, xis=list(XIS), behaviour=_PI_B)
-    rows = []
-    for c, policy, deferred, _ in answers[0].candidates:
-        acting = np.where(deferred[:, None], _PI_B, policy)
-        rows.append((_member(c), c.expected, c.sigma, exact_value(_SIM, acting, GAMMA)[1] - _V_B))
+    truths = true_gains(answers[0], _SIM, _PI_B, GAMMA)
+    rows = [
+        (_member(c), c.expected, c.sigma, truth)
+        for (c, *_), truth in zip(answers[0].candidates, truths, strict=True)
+    ]
     choices = []
     for answer in answers:
         deployed = exact_value(_SIM, answer.result.to_improvement().acting(_PI_B), GAMMA)[1]
         guaranteed = [
             truth
-            for (c, *_), (*_, truth) in zip(answer.candidates, rows, strict=True)
-            if c.expected - answer.xi_corrected * c.sigma > 0
+            for c, truth in zip(answer.result.candidates, truths, strict=True)
+            if c.guaranteed > 0
         ]
-        choices.append(
-            [deployed - _V_B, max(guaranteed, default=0.0), max((r[3] for r in rows), default=0.0)]
-        )
+        choices.append([deployed - _V_B, max(guaranteed, default=0.0), max(truths, default=0.0)])
     visits = batch.action_counts()
     return rows, [_restricted_optimum(visits >= k) for k in _SUPPORTS], choices
 
