@@ -20,6 +20,7 @@ import functools
 import os
 import sqlite3
 import threading
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from sqlalchemy import ClauseElement, Compiled, Engine, create_engine, event, ex
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.pool import ConnectionPoolEntry, PoolProxiedConnection
 
-__all__ = ["SqliteReader", "database_url", "engine_for", "is_sqlite", "sqlite_path"]
+__all__ = ["SqliteReader", "database_url", "enable_wal", "engine_for", "is_sqlite", "sqlite_path"]
 
 _LOCK = threading.Lock()
 _ENGINES: dict[tuple[int, str], tuple[Engine, SqliteReader | None]] = {}
@@ -100,6 +101,32 @@ def _per_process(url: URL) -> tuple[Engine, SqliteReader | None]:
 @functools.lru_cache(maxsize=256)
 def _url_key(url: URL) -> str:
     return url.render_as_string(hide_password=False)
+
+
+_WAL_WAIT_S = 30.0
+"""How long a start-up retries the switch to WAL (the busy timeout of every other lock)."""
+
+
+def enable_wal(engine: Engine) -> None:
+    """Switch a SQLite file to WAL (persistent in the file), waiting out other start-ups.
+
+    SQLite answers ``PRAGMA journal_mode = WAL`` with "database is locked" at once, without
+    its busy handler, while another connection holds a lock on the file: three nodes starting
+    on a new file at once under load hit it (measured: 1 start-up in ~13). So the switch is
+    retried, with a short back-off, for as long as any other lock would be waited for.
+    """
+    deadline = time.monotonic() + _WAL_WAIT_S
+    pause = 0.01
+    while True:
+        try:
+            with engine.connect() as conn:
+                conn.exec_driver_sql("PRAGMA journal_mode = WAL")
+            return
+        except exc.OperationalError as err:
+            if "locked" not in str(err.orig) or time.monotonic() + pause > deadline:
+                raise
+        time.sleep(pause)
+        pause = min(2 * pause, 0.5)
 
 
 def _postgres_engine(url: URL) -> Engine:

@@ -38,7 +38,13 @@ from sqlalchemy.exc import IntegrityError
 
 from service.resources import JobStatus, Kind
 from service.store import leases, migrate, parts
-from service.store.engine import database_url, engine_for, sqlite_path, sqlite_reader
+from service.store.engine import (
+    database_url,
+    enable_wal,
+    engine_for,
+    sqlite_path,
+    sqlite_reader,
+)
 from service.store.parts import PartRow
 from service.store.rows import ACTIVE, JobRow, ResourceRow, dumps, job_from, resource_from
 from service.store.rows import utc_now as _now
@@ -135,8 +141,7 @@ class Store:
         engine = engine_for(self.url)
         if self.is_sqlite:
             # WAL (persistent in the file) lets readers (the API) run while a worker writes.
-            with engine.connect() as conn:
-                conn.exec_driver_sql("PRAGMA journal_mode = WAL")
+            enable_wal(engine)
         migrate.upgrade(engine, self.name)
 
     def schema_version(self) -> int:
