@@ -29,29 +29,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from core import Estimate
+from core.improvement._linear import PolicySystem
 
 __all__ = [
     "ImprovementMoments",
     "PolicyValues",
     "cross_moment",
     "improvement_moments",
-    "policy_matrix",
     "policy_q",
     "policy_values",
     "start_variance",
 ]
-
-# Below this many cells the policy systems are solved by a sparse LU (exact to rounding);
-# beyond, the LU's fill on multi-dimensional grids makes it slower than the fixed-point
-# iteration (the same threshold as core.solvers' evaluation).
-_DIRECT_MAX_STATES = 20_000
-_ITERATION_RTOL = 1e-11
-_DENSE_MAX_STATES = 200
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,100 +98,6 @@ class ImprovementMoments:
         return float(np.sqrt(self.variance))
 
 
-def policy_matrix(policy: NDArray[np.float64]) -> sp.csr_array:
-    """``π`` as the sparse ``(S, S*A)`` matrix that maps pair rows to cell rows (``Π P = P_π``)."""
-    s, a = policy.shape
-    flat = policy.ravel()
-    used = np.flatnonzero(flat)
-    return sp.csr_array((flat[used], (used // a, used)), shape=(s, s * a))
-
-
-class _PolicySystem:
-    """``A = I − γ P_π`` over the S cells (terminal dropped), as sparse plus rank one."""
-
-    def __init__(self, estimate: Estimate, policy: NDArray[np.float64], gamma: float) -> None:
-        s = estimate.n_states
-        flat = policy.ravel()
-        pi_mat = policy_matrix(policy)
-        op = estimate.P
-        self.gamma = gamma
-        self.sparse = sp.csr_array((pi_mat @ op.sparse)[:, :s])
-        self.u = (flat * op.row_weight).reshape(s, -1).sum(axis=1)
-        self.c = op.col_support[:s].copy()
-        self.low_rank = bool(np.any(self.u) and np.any(self.c))
-        self.lu: spla.SuperLU | None = None
-        self.dense: NDArray[np.float64] | None = None
-        if s <= _DENSE_MAX_STATES:
-            # Small models: scipy's sparse objects cost more than the dense algebra.
-            self.dense = np.eye(s) - gamma * (self.sparse.toarray() + np.outer(self.u, self.c))
-        elif s <= _DIRECT_MAX_STATES:
-            a0 = sp.csc_array(sp.eye_array(s, format="csc") - gamma * self.sparse)
-            # Strictly diagonally dominant rows (γ < 1, substochastic): no pivoting needed.
-            self.lu = spla.splu(a0, diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-
-    def solve(self, b: NDArray[np.float64], *, transpose: bool) -> NDArray[np.float64]:
-        """``A x = b`` or ``Aᵀ x = b`` for ``b`` of shape ``(S,)``."""
-        if self.dense is not None:
-            return np.asarray(
-                np.linalg.solve(self.dense.T if transpose else self.dense, b), dtype=np.float64
-            )
-        if self.lu is None:
-            return self._iterate(b, transpose=transpose)
-        x = self._lu_solve(self.lu, b, transpose=transpose)
-        if self.low_rank:
-            # Sherman–Morrison for A = A0 − γ u cᵀ (Aᵀ = A0ᵀ − γ c uᵀ).
-            left, right = (self.c, self.u) if transpose else (self.u, self.c)
-            z = self._lu_solve(self.lu, left, transpose=transpose)
-            x += self.gamma * z * (right @ x) / (1.0 - self.gamma * (right @ z))
-        return x
-
-    @staticmethod
-    def _lu_solve(
-        lu: spla.SuperLU, b: NDArray[np.float64], *, transpose: bool
-    ) -> NDArray[np.float64]:
-        # SuperLU.solve takes trans="T" (scipy's documented API; the stubs omit the keyword).
-        solve = lu.solve
-        x = solve(b, trans="T") if transpose else solve(b)  # type: ignore[call-overload]
-        return np.asarray(x, dtype=np.float64)
-
-    def _iterate(self, b: NDArray[np.float64], *, transpose: bool) -> NDArray[np.float64]:
-        """BiCGSTAB on ``A x = b`` (or ``Aᵀ``), finished by fixed-point sweeps if it stalls.
-
-        ``A = I − γ M`` with M substochastic is an M-matrix with condition number at most
-        ``(1 + γ)/(1 − γ)``; BiCGSTAB needs a few dozen products where the fixed-point
-        iteration ``x ← b + γ M x`` needs ``log(rtol)/log(γ)`` (~600 at γ = 0.95, rtol
-        1e-13), for the same solution. ``_ITERATION_RTOL`` = 1e-11 of the residual keeps σ
-        exact to the printed digits (figures: bench/README.md, "Solver tuning").
-        """
-        m = self.sparse.T if transpose else self.sparse
-        left, right = (self.c, self.u) if transpose else (self.u, self.c)
-        gamma, low_rank = self.gamma, self.low_rank
-
-        def product(x: NDArray[np.float64]) -> NDArray[np.float64]:
-            out = np.asarray(m @ x, dtype=np.float64)
-            if low_rank:
-                out += left * (right @ x)
-            return out
-
-        s = b.size
-        system = spla.LinearOperator(
-            (s, s), matvec=lambda x: x - gamma * product(x), dtype=np.float64
-        )
-        x, info = spla.bicgstab(system, b, rtol=_ITERATION_RTOL, atol=0.0)
-        x = np.asarray(x, dtype=np.float64)
-        if info == 0:
-            return x
-        # Not converged: the contraction ends the job from BiCGSTAB's iterate.
-        scale = float(np.abs(b).max()) / (1.0 - gamma)
-        for _ in range(10 + int(np.log(_ITERATION_RTOL) / np.log(gamma))):
-            new = b + gamma * product(x)
-            change = float(np.abs(new - x).max())
-            x = new
-            if change <= _ITERATION_RTOL * scale:
-                break
-        return x
-
-
 def policy_values(
     estimate: Estimate, policy: NDArray[np.float64], *, gamma: float, start: NDArray[np.float64]
 ) -> PolicyValues:
@@ -216,7 +113,7 @@ def policy_values(
         The values (two sparse solves with ``I − γ P_π``: the value and the adjoint one).
     """
     s = estimate.n_states
-    system = _PolicySystem(estimate, policy, gamma)
+    system = PolicySystem.of(estimate, policy, gamma)
     r_pi = (policy.ravel() * estimate.r_mean).reshape(s, -1).sum(axis=1)
     v = system.solve(r_pi, transpose=False)
     g = system.solve(np.asarray(start, dtype=np.float64), transpose=True)
@@ -229,7 +126,7 @@ def policy_q(
 ) -> NDArray[np.float64]:
     """``Q^π`` of shape ``(S, A)`` on the model's means (one sparse solve, no occupancy)."""
     s = estimate.n_states
-    system = _PolicySystem(estimate, policy, gamma)
+    system = PolicySystem.of(estimate, policy, gamma)
     v = system.solve((policy.ravel() * estimate.r_mean).reshape(s, -1).sum(axis=1), transpose=False)
     q = estimate.r_mean + gamma * estimate.P.matvec(_extend(v))
     return np.asarray(q).reshape(s, -1)

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from core import Estimate
-from core.improvement._adjoint import policy_matrix
 from core.improvement._candidates import constrained_iteration
+from core.improvement._linear import PolicySystem, model_direct, policy_matrix
 
 __all__ = ["pessimistic_q", "pessimistic_spibb_policy"]
 
@@ -46,8 +45,15 @@ def pessimistic_q(
     p = sp.csr_array(sp.diags_array(keep) @ sp.csr_array(estimate.P.sparse)[:, :s])
     r = keep * estimate.r_mean + (1.0 - keep) * worst
     pi_mat = policy_matrix(policy)
-    system = sp.csc_array(sp.eye_array(s, format="csc") - gamma * (pi_mat @ p))
-    v = np.asarray(spla.spsolve(system, pi_mat @ r), dtype=np.float64).reshape(s)
+    no_rank_one = np.zeros(s)
+    system = PolicySystem(
+        sp.csr_array(pi_mat @ p),
+        no_rank_one,
+        no_rank_one,
+        gamma,
+        direct=model_direct(estimate, gamma),
+    )
+    v = system.solve(pi_mat @ r, transpose=False)
     q: NDArray[np.float64] = (r + gamma * (p @ v)).reshape(s, -1)
     return q
 

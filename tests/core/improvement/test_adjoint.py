@@ -59,7 +59,8 @@ def test_the_iterative_solve_of_large_grids_matches_the_direct_one(monkeypatch):
     pi = rng.dirichlet(np.ones(2), size=30)
     d0 = rng.dirichlet(np.ones(30))
     direct = start_variance(est, pi, gamma=0.95, start=d0)
-    monkeypatch.setattr("core.improvement._adjoint._DIRECT_MAX_STATES", 10)
+    monkeypatch.setattr("core.improvement._linear._DIRECT_MAX_STATES", 10)
+    monkeypatch.setattr("core.improvement._linear._DENSE_MAX_STATES", 10)
     iterated = start_variance(est, pi, gamma=0.95, start=d0)
     assert iterated == pytest.approx(direct, rel=1e-9)
 
