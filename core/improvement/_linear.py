@@ -54,12 +54,9 @@ def model_direct(estimate: Estimate, gamma: float) -> bool:
         known = _DECIDED.setdefault(estimate, {})
         if gamma in known:
             return known[gamma]
-    s = estimate.n_states
-    moves = sp.coo_array(estimate.P.sparse)
-    inside = moves.col < s
-    rows = moves.row[inside] // estimate.n_actions
-    cells = sp.csr_array((np.ones(rows.size), (rows, moves.col[inside])), shape=(s, s))
-    cells.sum_duplicates()
+    s, a = estimate.n_states, estimate.n_actions
+    # The system of the uniform policy has every move of every action.
+    cells = sp.csr_array((policy_matrix(np.ones((s, a))) @ estimate.P.sparse)[:, :s])
     decided = direct_pays(cells, gamma)
     with _DECIDED_LOCK:
         known[gamma] = decided
@@ -96,8 +93,9 @@ class PolicySystem:
         c: NDArray[np.float64],
         gamma: float,
         *,
-        direct: bool | None = None,
+        direct: bool,
     ) -> None:
+        """``direct``: whether a sparse LU pays for this structure (:func:`model_direct`)."""
         s = sparse.shape[0]
         self.gamma = gamma
         self.sparse = sparse
@@ -108,7 +106,7 @@ class PolicySystem:
         if s <= _DENSE_MAX_STATES:
             # Small models: scipy's sparse objects cost more than the dense algebra.
             self.dense = np.eye(s) - gamma * (sparse.toarray() + np.outer(u, c))
-        elif s <= _DIRECT_MAX_STATES and (direct_pays(sparse, gamma) if direct is None else direct):
+        elif s <= _DIRECT_MAX_STATES and direct:
             a0 = sp.csc_array(sp.eye_array(s, format="csc") - gamma * sparse)
             # Strictly diagonally dominant rows (γ < 1, substochastic): no pivoting needed.
             self.lu = spla.splu(a0, diag_pivot_thresh=0.0, options={"SymmetricMode": True})

@@ -112,7 +112,7 @@ def enable_wal(engine: Engine) -> None:
 
     SQLite answers ``PRAGMA journal_mode = WAL`` with "database is locked" at once, without
     its busy handler, while another connection holds a lock on the file: three nodes starting
-    on a new file at once under load hit it (measured: 1 start-up in ~13). So the switch is
+    on a new file at once under load hit it (measured: 2 start-ups in 40). So the switch is
     retried, with a short back-off, for as long as any other lock would be waited for.
     """
     deadline = time.monotonic() + _WAL_WAIT_S

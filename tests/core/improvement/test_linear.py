@@ -57,12 +57,10 @@ def test_every_solver_solves_the_system_of_a_grid_walk(monkeypatch, gamma, trans
     a = np.eye(n) - gamma * (walk.toarray() + np.outer(u, c))
     exact = np.linalg.solve(a.T if transpose else a, b)
     monkeypatch.setattr("core.improvement._linear._DENSE_MAX_STATES", n)
-    dense = PolicySystem(walk, u, c, gamma)
+    dense = PolicySystem(walk, u, c, gamma, direct=True)
     monkeypatch.setattr("core.improvement._linear._DENSE_MAX_STATES", 10)
-    monkeypatch.setattr("core.improvement._linear.direct_pays", lambda *_: True)
-    lu = PolicySystem(walk, u, c, gamma)
-    monkeypatch.setattr("core.improvement._linear.direct_pays", lambda *_: False)
-    iterative = PolicySystem(walk, u, c, gamma)
+    lu = PolicySystem(walk, u, c, gamma, direct=True)
+    iterative = PolicySystem(walk, u, c, gamma, direct=False)
     assert dense.dense is not None
     assert lu.lu is not None
     assert iterative.lu is None
